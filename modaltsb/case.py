@@ -237,6 +237,9 @@ class Analysis:
     seed: int = key("seed of the Monte Carlo samples (numpy SeedSequence)", "1", ge=0)
     errors: str = key("Monte Carlo: a failed sample aborts the run (raise) or is recorded "
                       "(ignore)", "-", choices=("raise", "ignore"))
+    block_memory_mb: float = key("PEM and Monte Carlo: memory for the state of one block "
+                                 "of columns integrated together (more columns per block: "
+                                 "fewer passes over the crossing)", "MB", gt=0)
     speed_kmh: float = key("train speed", "km h-1", gt=0)
     dt: float = key("time step (0: automatic, steps_per_period steps per period of the "
                     "highest frequency to resolve)", "s", ge=0)

@@ -26,7 +26,8 @@ def run(case: Case, cache: MutableMapping | None = None, progress=None) -> xr.Da
     cache : mutable mapping, optional
         Reduced components to reuse between runs that share a structure.
     progress : callable, optional
-        ``progress(step, n_steps)`` after every time step (deterministic runs).
+        ``progress(step, n_steps)`` after every time step (PEM and Monte Carlo: steps of all
+        blocks of columns together).
 
     Returns
     -------
@@ -46,10 +47,10 @@ def run(case: Case, cache: MutableMapping | None = None, progress=None) -> xr.Da
         return run_deterministic(case, cache, progress=progress)
     if method == "pem":
         from modaltsb.solvers.pem import run_pem
-        return run_pem(case, cache)
+        return run_pem(case, cache, progress=progress)
     if method == "monte_carlo":
         from modaltsb.solvers.montecarlo import run_monte_carlo
-        return run_monte_carlo(case, cache)
+        return run_monte_carlo(case, cache, progress=progress)
     raise CaseError(f"analysis.method = {method!r}: not available")
 
 

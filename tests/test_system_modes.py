@@ -58,3 +58,20 @@ def test_truncation_converges_and_diagonal_damping_is_an_approximation():
     # at 3000 Hz its error exceeds the truncation error (measured 5.9 % against 1.6 % of
     # the range for the worst response)
     assert max(err(diag, n) for n in NAMES) > max(err(high, n) for n in NAMES)
+
+
+def test_sliced_lanczos_finds_every_mode_of_the_dense_solution():
+    """The sparse slices (several shifts) return the same spectrum and subspace as the
+    dense eigensolution, M-orthonormal, with nothing missed or doubled at the seams."""
+    S = build_structure(modaltsb.load_case(overrides={**TINY, "bridge.n_spans": 2,
+                                                      "reduction.method": "none"}))
+    dense = system_modes(S, 400.0, dense_limit=10**9)
+    sparse = system_modes(S, 400.0, dense_limit=0)
+    assert dense.n_modes > 300                      # more than one slice of 300
+    assert sparse.n_modes == dense.n_modes
+    assert np.allclose(sparse.omega2, dense.omega2, rtol=1e-8)
+    Phi = sparse.Phi
+    assert np.allclose(Phi.T @ (S.M @ Phi), np.eye(sparse.n_modes), atol=1e-8)
+    # same subspace: the dense modes are reproduced by projection onto the sparse ones
+    P = dense.Phi - Phi @ (Phi.T @ (S.M @ dense.Phi))
+    assert np.linalg.norm(P) <= 1e-6 * np.linalg.norm(dense.Phi)

@@ -463,6 +463,10 @@ def integrate(model: CoupledModel, excitation: Excitation, dt: float, n_steps: i
         If the state becomes non-finite (the message gives the step and time) or a matrix
         is singular.
     """
+    from modaltsb.solvers.modal import integrate_modal, is_diagonal_modal
+    if is_diagonal_modal(model):     # diagonal modal structure: the BLAS-3 fast path
+        return integrate_modal(model, excitation, dt, n_steps, scheme, record, record_every,
+                               progress)
     am, af, beta, gamma_n = scheme.alpha_m, scheme.alpha_f, scheme.beta, scheme.gamma
     cm = 1.0 - am
     cc = (1.0 - af) * gamma_n * dt

@@ -211,8 +211,14 @@ def setup(case: Case, cache: MutableMapping | None = None,
     reader = None if S is None else ContactReader(S, case, i_side, i_dir)
     modal = None
     if S is not None and case.reduction.system_modes == "truncated":
-        modal = system_modes(S, case.reduction.system_cutoff_hz,
-                             case.reduction.system_damping)
+        # the modes depend on the structure only: reused from the cache like the components
+        mkey = ("system_modes", case.track, case.bridge, case.approach, case.reduction)
+        modal = None if cache is None else cache.get(mkey)
+        if modal is None:
+            modal = system_modes(S, case.reduction.system_cutoff_hz,
+                                 case.reduction.system_damping)
+            if cache is not None:
+                cache[mkey] = modal
     # duration
     x_last = x0.min()
     if a.duration > 0:
@@ -250,7 +256,7 @@ def setup(case: Case, cache: MutableMapping | None = None,
         x0, v, reader, modal)
     outputs = _output_rows(case, S)
     if modal is not None:
-        outputs = {k: sp.csr_matrix(np.asarray(o @ modal.Phi)) if sp.issparse(o) else o
+        outputs = {k: np.asarray(o @ modal.Phi) if sp.issparse(o) else o
                    for k, o in outputs.items()}
     i_veh, i_axle = np.concatenate(i_veh), np.concatenate(i_axle)
     ax_in = np.array(ax_in)

@@ -34,6 +34,7 @@ from modaltsb.solvers.deterministic import standard_outputs
 from modaltsb.solvers.random_common import (
     RandomSetup,
     add_statistics,
+    block_progress,
     check_random_limits,
     columns_per_block,
     grid_coords,
@@ -207,7 +208,8 @@ class _BlockRecorder:
 
 def sample_moments(rsr: RandomSetup, n_samples: int, errors: str = "raise",
                    outputs: Callable = standard_outputs,
-                   block_columns: int | None = None) -> SampleMoments:
+                   block_columns: int | None = None,
+                   progress: Callable[[int, int], None] | None = None) -> SampleMoments:
     """Integrate the mean and ``n_samples`` sample columns and reduce them on the fly.
 
     Parameters
@@ -223,6 +225,10 @@ def sample_moments(rsr: RandomSetup, n_samples: int, errors: str = "raise",
         responses).
     block_columns : int, optional
         Columns per integration (default from the memory budget).
+
+    progress : callable, optional
+        ``progress(step, total)`` after every step of every block (total = blocks × steps;
+        blocks repeated after a failure report nothing).
 
     Returns
     -------
@@ -241,7 +247,7 @@ def sample_moments(rsr: RandomSetup, n_samples: int, errors: str = "raise",
     failed = np.zeros(n_samples, dtype=bool)
     messages: dict[int, str] = {}
 
-    def run_block(samples: list, with_mean: bool) -> None:
+    def run_block(samples: list, with_mean: bool, prog=None) -> None:
         local = _Sums(n_t)
         gamma = np.zeros(len(samples) + (1 if with_mean else 0))
         if with_mean:
@@ -250,7 +256,7 @@ def sample_moments(rsr: RandomSetup, n_samples: int, errors: str = "raise",
         try:
             integrate(run.model, Excitation(gamma, _sample_irregularity(rsr, samples,
                                                                         with_mean)),
-                      run.dt, run.n_steps, run.scheme, rec)
+                      run.dt, run.n_steps, run.scheme, rec, progress=prog)
         except SolverError as exc:
             if with_mean and not samples:
                 raise SolverError(f"the mean column (train weight) failed: {exc}") from None
@@ -271,17 +277,17 @@ def sample_moments(rsr: RandomSetup, n_samples: int, errors: str = "raise",
 
     idx = list(range(n_samples))
     blocks = [idx[:B - 1]] + [idx[s:s + B] for s in range(B - 1, n_samples, B)]
+    blocks = [b for i, b in enumerate(blocks) if i == 0 or b]
     for i, block in enumerate(blocks):
-        if i > 0 and not block:
-            continue
-        run_block(block, i == 0)
+        run_block(block, i == 0, block_progress(progress, i, len(blocks), run.n_steps))
     if failed.all():
         raise SolverError(f"every Monte Carlo sample failed; the first: {messages[0]}")
     return SampleMoments(total.t, total.mean, total.s1, total.s2, total.smax, failed,
                          messages)
 
 
-def run_monte_carlo(case: Case, cache: MutableMapping | None = None) -> xr.Dataset:
+def run_monte_carlo(case: Case, cache: MutableMapping | None = None,
+                    progress: Callable[[int, int], None] | None = None) -> xr.Dataset:
     """Random response of the train crossing by Monte Carlo simulation.
 
     Parameters
@@ -291,6 +297,9 @@ def run_monte_carlo(case: Case, cache: MutableMapping | None = None) -> xr.Datas
         ``analysis.seed``, ``analysis.errors``; ``[irregularity]``).
     cache : mutable mapping, optional
         Reduced components to reuse.
+
+    progress : callable, optional
+        ``progress(step, total)`` after every time step of every block of samples.
 
     Returns
     -------
@@ -322,7 +331,7 @@ def run_monte_carlo(case: Case, cache: MutableMapping | None = None) -> xr.Datas
                         "samples for a standard deviation")
     rsr = random_setup(case, cache)
     run = rsr.run
-    sm = sample_moments(rsr, a.n_samples, a.errors)
+    sm = sample_moments(rsr, a.n_samples, a.errors, progress=progress)
     N = sm.n_ok
     ok = ~sm.failed
     P_bar = static_wheel_loads(run)[:, :, None]

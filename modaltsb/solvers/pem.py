@@ -15,7 +15,7 @@ more real column (γ = 1).  The pseudo responses ỹ_pk(t) of every standard res
 and the moments of (y, ẏ) for the expected maximum: σ̇² = Σ |dỹ/dt|²,
 E[y′ẏ′] = Re Σ conj(ỹ) dỹ/dt and λ1 = Im Σ conj(ỹ) dỹ/dt, with dỹ/dt by central
 differences of the recorded pseudo responses (second-order one-sided at the ends).  Columns
-are integrated in blocks that fit :data:`~modaltsb.solvers.random_common.BLOCK_BYTES`; the
+are integrated in blocks that fit ``analysis.block_memory_mb``; the
 sums are formed on the fly, so memory does not grow with the number of columns times the
 number of steps.
 See ``docs/random.md``.
@@ -39,6 +39,7 @@ from modaltsb.solvers.random_common import (
     RandomSetup,
     add_statistics,
     available_outputs,
+    block_progress,
     check_psd_names,
     check_random_limits,
     columns_per_block,
@@ -199,7 +200,8 @@ class _BlockRecorder:
 
 def pseudo_moments(rsr: RandomSetup, outputs: Callable = standard_outputs,
                    psd: tuple | set = (), psd_every: int = 1,
-                   block_columns: int | None = None) -> PseudoMoments:
+                   block_columns: int | None = None,
+                   progress: Callable[[int, int], None] | None = None) -> PseudoMoments:
     """Integrate the mean and all pseudo columns and reduce them per response and time.
 
     Parameters
@@ -214,7 +216,9 @@ def pseudo_moments(rsr: RandomSetup, outputs: Callable = standard_outputs,
     psd_every : int
         Keep the PSD every n-th step.
     block_columns : int, optional
-        Columns per integration (default from the memory budget).
+        Columns per integration (default from ``analysis.block_memory_mb``).
+    progress : callable, optional
+        ``progress(step, total)`` after every step of every block (total = blocks × steps).
 
     Returns
     -------
@@ -237,7 +241,8 @@ def pseudo_moments(rsr: RandomSetup, outputs: Callable = standard_outputs,
             gamma[0] = 1.0
         rec = _BlockRecorder(rsr, tot, block, with_mean, outputs)
         integrate(run.model, Excitation(gamma, _pseudo_irregularity(rsr, block, with_mean)),
-                  run.dt, run.n_steps, run.scheme, rec)
+                  run.dt, run.n_steps, run.scheme, rec,
+                  progress=block_progress(progress, i, len(blocks), run.n_steps))
         rec.finish()
     psd_time = tot.t[::tot.psd_every]
     psd_out = {name: np.moveaxis(a, -2, 0) for name, a in tot.psd.items()}
@@ -245,7 +250,8 @@ def pseudo_moments(rsr: RandomSetup, outputs: Callable = standard_outputs,
                          len(cols))
 
 
-def run_pem(case: Case, cache: MutableMapping | None = None) -> xr.Dataset:
+def run_pem(case: Case, cache: MutableMapping | None = None,
+            progress: Callable[[int, int], None] | None = None) -> xr.Dataset:
     """Random response of the train crossing by the pseudo-excitation method.
 
     Parameters
@@ -254,6 +260,8 @@ def run_pem(case: Case, cache: MutableMapping | None = None) -> xr.Dataset:
         The case (``analysis.method = "pem"``; ``[irregularity]`` and ``[output]`` tables).
     cache : mutable mapping, optional
         Reduced components to reuse.
+    progress : callable, optional
+        ``progress(step, total)`` after every time step of every block of columns.
 
     Returns
     -------
@@ -294,7 +302,8 @@ def run_pem(case: Case, cache: MutableMapping | None = None) -> xr.Dataset:
     available = available_outputs(run)
     psd_names = check_psd_names(case, available)
     internal_psd = {DERIVED[n][0] if n in DERIVED else n for n in psd_names}
-    pm = pseudo_moments(rsr, standard_outputs, internal_psd, case.output.psd_every)
+    pm = pseudo_moments(rsr, standard_outputs, internal_psd, case.output.psd_every,
+                        progress=progress)
     ds = mean_dataset(run, pm.t, pm.mean)
     k, method = case.output.k, case.output.peak_factor
     peak_attrs = {"estimator": method,

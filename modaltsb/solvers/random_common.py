@@ -78,8 +78,6 @@ DERIVED = {
 #: Estimators of ``<name>_peak`` (``output.peak_factor``).
 PEAK_METHODS = ("vanmarcke", "davenport")
 
-#: Bytes of complex state that one integration block may hold (sets the columns per block).
-BLOCK_BYTES = 2**28
 #: State arrays of the coupled integrator per column, counted generously (u, v, a,
 #: predictors, weighted states, residuals, eliminated unknowns, the record).
 _ARRAYS_PER_COLUMN = 24
@@ -294,7 +292,7 @@ def check_psd_names(case: Case, available) -> tuple:
     return names
 
 
-def columns_per_block(run: RunSetup, budget: int = BLOCK_BYTES) -> int:
+def columns_per_block(run: RunSetup, budget: int | None = None) -> int:
     """Columns of one integration block so that its state fits a memory budget.
 
     Parameters
@@ -302,15 +300,38 @@ def columns_per_block(run: RunSetup, budget: int = BLOCK_BYTES) -> int:
     run : RunSetup
         Gives the sizes n_s, n_v, n_r.
     budget : int
-        Bytes the block's state arrays may hold (default :data:`BLOCK_BYTES`).
+        Bytes the block's state arrays may hold (default ``analysis.block_memory_mb`` of
+        the run's case).
 
     Returns
     -------
     int
         Columns per block, at least 8.
     """
+    if budget is None:
+        budget = int(run.case.analysis.block_memory_mb * 2**20)
     n = run.model.n_s + run.model.n_v + 3 * run.model.n_r
     return max(8, int(budget // (16 * _ARRAYS_PER_COLUMN * max(n, 1))))
+
+
+def block_progress(progress, i: int, n_blocks: int, n_steps: int):
+    """The progress callback of block i, counting the steps of all blocks together.
+
+    Parameters
+    ----------
+    progress : callable or None
+        ``progress(step, total)`` of the whole run.
+    i, n_blocks, n_steps : int
+        Block index, number of blocks, steps per block.
+
+    Returns
+    -------
+    callable or None
+        ``(step, n_steps) -> None`` for :func:`~modaltsb.solvers.coupled.integrate`.
+    """
+    if progress is None:
+        return None
+    return lambda n, _: progress(i * n_steps + n, n_blocks * n_steps)
 
 
 def static_wheel_loads(run: RunSetup) -> np.ndarray:

@@ -3,7 +3,7 @@
 Verbs::
 
     modaltsb modes [CASE] [--set KEY=VALUE ...] [--full] [-n N] [-o OUT.nc]
-    modaltsb run [CASE] [--set KEY=VALUE ...] [-o OUT.nc] [-q]
+    modaltsb run [CASE] [--set KEY=VALUE ...] [-o OUT.nc] [-q] [--cache DIR]
 
 ``CASE`` is a TOML case file merged over the embedded default case (omit it for the
 default case); ``--set`` applies dotted overrides whose values are parsed as TOML.
@@ -40,6 +40,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("-o", "--output", help="write the dataset to this netCDF file")
     r.add_argument("-q", "--quiet", action="store_true",
                    help="no progress lines on standard error")
+    r.add_argument("--cache", metavar="DIR",
+                   help="keep reduced components and system modes in this folder and reuse "
+                        "them in later runs of the same structure")
     return p
 
 
@@ -63,8 +66,12 @@ def _run(args) -> int:
     from modaltsb.run import run
 
     case = load_case(args.case, args.overrides)
+    cache = None
+    if args.cache:
+        from modaltsb.cache import DiskCache
+        cache = DiskCache(args.cache)
     t0 = time.perf_counter()
-    ds = run(case, progress=None if args.quiet else _progress(t0))
+    ds = run(case, cache, progress=None if args.quiet else _progress(t0))
     elapsed = time.perf_counter() - t0
     print(f"# {case.title}")
     print(f"# method {case.analysis.method}, {case.analysis.speed_kmh:g} km/h, "

@@ -1,0 +1,65 @@
+"""The disk cache: a mapping that survives the process, reused by runs of one structure."""
+
+import pickle
+
+import numpy as np
+import pytest
+
+import modaltsb
+from modaltsb.cache import DiskCache
+from modaltsb.cli import main
+
+TINY = {
+    "bridge.n_spans": 1, "bridge.span_length": 10.0, "bridge.girder_elements": 4,
+    "approach.length_before": 30.0, "approach.length_after": 10.0,
+    "approach.segment_length": 10.0, "track.fastener_spacing": 1.25,
+    "train.cars": ["trailer"], "analysis.run_in": 1.0, "analysis.speed_kmh": 200.0,
+    "analysis.dt": 1e-3, "analysis.duration": 0.02,
+    "reduction.system_modes": "truncated", "reduction.system_cutoff_hz": 500.0,
+    "reduction.system_damping": "diagonal",
+}
+
+
+def test_mapping_behaviour(tmp_path):
+    c = DiskCache(tmp_path / "c")
+    key = ("a", 1, (2.0, "b"))
+    assert key not in c and len(c) == 0
+    c[key] = np.arange(3)
+    assert np.array_equal(DiskCache(tmp_path / "c")[key], np.arange(3))   # a new instance
+    assert list(c) == [key] and len(c) == 1
+    del c[key]
+    with pytest.raises(KeyError):
+        c[key]
+    assert not list((tmp_path / "c").glob("*.tmp"))
+
+
+def test_failed_write_leaves_nothing(tmp_path):
+    class Unpicklable:
+        def __reduce__(self):
+            raise pickle.PicklingError("no")
+
+    c = DiskCache(tmp_path)
+    with pytest.raises(pickle.PicklingError):
+        c["k"] = Unpicklable()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_runs_reuse_components_and_system_modes(tmp_path):
+    case = modaltsb.load_case(overrides=TINY)
+    cache = DiskCache(tmp_path)
+    first = modaltsb.run(case, cache)
+    kinds = sorted(type(v).__name__ for v in cache.values())
+    assert "ModalStructure" in kinds and len(kinds) >= 2
+    stamps = {p: p.stat().st_mtime_ns for p in tmp_path.iterdir()}
+    second = modaltsb.run(case, DiskCache(tmp_path))
+    assert {p: p.stat().st_mtime_ns for p in tmp_path.iterdir()} == stamps   # only read
+    for name in ("wheel_force_z", "girder_disp_z", "carbody_acc_z"):
+        np.testing.assert_array_equal(first[name].values, second[name].values)
+
+
+def test_cli_cache_option(tmp_path, capsys):
+    args = ["run", "-q", "--cache", str(tmp_path / "c")]
+    for k, v in TINY.items():
+        args += ["--set", f"{k}={v!r}".replace("'", '"')]
+    assert main(args) == 0
+    assert len(list((tmp_path / "c").glob("*.pkl"))) >= 2

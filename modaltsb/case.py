@@ -215,6 +215,10 @@ class Reduction:
     system_damping: str = key("damping in system modes: full Φᵀ C Φ (exact within the kept "
                               "modes) or its diagonal (modal damping)", "-",
                               choices=("full", "diagonal"))
+    system_residual: str = key("the truncated system modes as a static residual flexibility "
+                               "at the wheels (static: needs system_damping = 'diagonal' and "
+                               "the newmark integrator) or dropped (none)", "-",
+                               choices=("none", "static"))
 
 
 @dataclass(frozen=True)

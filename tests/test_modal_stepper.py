@@ -64,3 +64,51 @@ def test_dispatch_and_refusal():
     general = dataclasses.replace(rs.model, modal=None)
     with pytest.raises(modaltsb.errors.SolverError, match="diagonal"):
         integrate_modal(general, Excitation(np.ones(1)), rs.dt, 1, rs.scheme, lambda r: None)
+
+
+SLOW = {**TINY, "reduction.method": "none", "analysis.speed_kmh": 20.0,
+        "analysis.check_stability": False, "reduction.system_cutoff_hz": 200.0}
+
+
+def _rail_records(over):
+    rs = setup(modaltsb.load_case(overrides={**SLOW, **over}))
+    recs = []
+    integrate(rs.model, Excitation(np.ones(1)), rs.dt, rs.n_steps, rs.scheme, recs.append)
+    return rs, recs
+
+
+def test_static_residual_restores_the_local_rail_flexibility():
+    """Unreduced reference; 200 Hz of system modes drops the rail's bowl under the wheels
+    (the contact displacements r are 25 % off at rest), the static residual R = K⁻¹ − ΦΛ⁻¹Φᵀ
+    restores it: exact at the static start, and for a slow train (quasi-static) within the
+    small dynamic transient of the start, vertical and lateral (the lateral inputs need the
+    convective part of the elastic rail velocity)."""
+    rs, ref = _rail_records({"reduction.system_modes": "none"})
+    _, trunc = _rail_records({"reduction.system_residual": "none"})
+    _, res = _rail_records({"reduction.system_residual": "static"})
+    z = rs.input_dir == "Z"
+
+    def err(recs, k, sel):
+        return float(np.abs(recs[k].r[sel] - ref[k].r[sel]).max()
+                     / np.abs(ref[k].r[sel]).max())
+
+    assert err(res, 0, slice(None)) < 1e-10
+    assert err(trunc, 0, slice(None)) > 0.2
+    for k in range(1, len(ref)):
+        for sel in (z, ~z):
+            assert err(res, k, sel) < 1e-2 * err(trunc, k, sel) + 5e-3, k
+    assert max(err(res, k, ~z) for k in range(len(ref))) < 2e-3
+    # the wheel forces follow the same static rail: consistent with the reference
+    assert float(np.abs(res[-1].F_r - ref[-1].F_r).max()) < 1e-2 * float(
+        np.abs(ref[-1].F_r).max())
+
+
+@pytest.mark.parametrize("over, key", [
+    ({"reduction.system_damping": "full"}, "reduction.system_damping"),
+    ({"analysis.integrator": "generalized_alpha"}, "analysis.integrator"),
+])
+def test_static_residual_refuses_what_it_cannot_do(over, key):
+    case = modaltsb.load_case(overrides={**TINY, "reduction.system_residual": "static",
+                                         **over})
+    with pytest.raises(modaltsb.errors.CaseError, match=key):
+        setup(case)

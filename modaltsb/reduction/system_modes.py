@@ -57,6 +57,9 @@ class ModalStructure:
         I, C̃ (full or diagonal), Λ.
     damping : str
         ``full`` or ``diagonal``.
+    residual_K : scipy.sparse or None
+        The structure's stiffness, kept for the static residual of the truncated modes
+        (``reduction.system_residual = "static"``); None without it.
     """
 
     Phi: np.ndarray
@@ -65,6 +68,7 @@ class ModalStructure:
     C: object
     K: object
     damping: str
+    residual_K: object = None
 
     @property
     def n_modes(self) -> int:
@@ -77,7 +81,7 @@ class ModalStructure:
 
 
 def _sliced_lanczos(K, M, lam_max: float, chunk: int = 300,
-                    rtol: float = 1e-8) -> tuple[np.ndarray, np.ndarray]:
+                    rtol: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
     """All eigenpairs K φ = λ M φ with λ ≤ lam_max of a sparse SPD pair.
 
     Parameters

@@ -9,6 +9,7 @@ standard responses (``docs/results.md``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass
@@ -191,6 +192,15 @@ def setup(case: Case, cache: MutableMapping | None = None,
         Missing duration on rigid track.
     """
     a = case.analysis
+    red = case.reduction
+    if red.system_modes == "truncated" and red.system_residual == "static":
+        if red.system_damping != "diagonal":
+            raise CaseError(f"reduction.system_residual = 'static' needs "
+                            f"reduction.system_damping = 'diagonal' (got "
+                            f"{red.system_damping!r})")
+        if a.integrator != "newmark":
+            raise CaseError(f"reduction.system_residual = 'static' needs analysis.integrator "
+                            f"= 'newmark' (got {a.integrator!r})")
     v = a.speed_kmh / 3.6
     train = build_train(case, v)
     blocks = [b for b, _ in train]
@@ -217,6 +227,8 @@ def setup(case: Case, cache: MutableMapping | None = None,
         if modal is None:
             modal = system_modes(S, case.reduction.system_cutoff_hz,
                                  case.reduction.system_damping)
+            if red.system_residual == "static":
+                modal = dataclasses.replace(modal, residual_K=S.K)
             if cache is not None:
                 cache[mkey] = modal
     # duration

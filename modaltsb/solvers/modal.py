@@ -21,6 +21,20 @@ size n_r × n_m per column and step.
 
 The result equals that of the general stepper on the same modal model to round-off
 (tests/test_modal_stepper.py).
+
+Static residual (``reduction.system_residual = "static"``, Newmark schemes only).  The
+truncated modes carry the rail's local flexibility under each wheel, to which the wheel
+forces are most sensitive; their modal sum converges slowly with the cut-off.  With the
+residual, the modes above the cut-off respond quasi-statically: the structure's
+displacement is Φ η + R Bᵀ F with the residual flexibility R = K⁻¹ − Φ Λ⁻¹ Φᵀ, so the rail
+inputs see in addition y = H F, H(t) = B R Bᵀ (n_r × n_r; the static compliance between the
+touched rail DOFs comes from one factorisation of K, the modal part from B Φ).  y is
+integrated as a Newmark variable of the contact unknowns: ÿ_{n+1} = (H (F_r − μ) − y_p)/(βΔt²)
+adds H/(βΔt²) to the displacement block of G and (H F_r − y_p)/(βΔt²) to p0; the rail
+kinematics get r += y, ṙ += ẏ, r̈ += ÿ, and the elastic rail velocity of the creepages
+ṙ_e += ẏ (the convective part −v B′ R Bᵀ F of a bowl moving with its wheel is left out).
+The residual modes have no inertia and no damping of their own.  Accuracy against the
+unreduced model: docs/theory.md §8.
 """
 
 from __future__ import annotations
@@ -36,7 +50,10 @@ from modaltsb.solvers.coupled import (
     CoupledModel,
     Excitation,
     StepRecord,
+    _Compliance,
+    _factor,
     _irregularity,
+    _key_x,
     _lu_solve,
     _rail_force,
     _small_ops,
@@ -61,6 +78,7 @@ class _Rows:
 
     def __init__(self, model: CoupledModel, t: float):
         rows = model.reader.at(model.positions(t))
+        self.rows = rows
         Phi = model.modal.Phi
         n_r = model.n_r
         self.Bh = np.empty((3 * n_r, Phi.shape[1]))
@@ -81,14 +99,74 @@ class _Rows:
         return Pu[:n], Pu[n:2 * n], Pu[2 * n:], Pv[:n], Pv[n:], Pa
 
 
-def _vehicle_side(model, ops, gam, irr, kin, wa, a_v, uw_v, vw_v):
-    """ρ-inputs, F_r and g_v of the residual from the rail kinematics ``kin``."""
+class _StaticCompliance(_Compliance):
+    """Static compliance D[d, e] = R_d K⁻¹ R_eᵀ of the touched rail DOFs (no columns kept)
+    and the residual H = B K⁻¹ Bᵀ − (B Φ) Λ⁻¹ (B Φ)ᵀ of the contact inputs."""
+
+    def __init__(self, K, reader, lam: np.ndarray) -> None:
+        super().__init__(_factor(K), reader, K.shape[0])
+        self._Wt = np.zeros((0, 0))
+        self.inv_lam = 1.0 / lam
+        self.R = sp.csc_matrix((self.n_s, 0))          # columns: R_dᵀ of every slot
+
+    def _add(self, keys: np.ndarray) -> None:
+        new = [int(k) for k in np.unique(keys[keys >= 0]) if int(k) not in self.slot]
+        if not new:
+            return
+        rows = [self.reader.dof_rows(k) for k in new]
+        R = np.zeros((self.n_s, len(new)))
+        for j, (cols, vals) in enumerate(rows):
+            R[cols, j] += vals
+        W = self.lu.solve(R)
+        base, m = self.n, len(new)
+        self.R = sp.hstack([self.R, sp.csc_matrix(R)]).tocsc()
+        n = base + m
+        if n > self._D.shape[0]:
+            D = np.zeros((2 * n, 2 * n))
+            D[:base, :base] = self._D[:base, :base]
+            self._D = D
+        block = np.asarray(self.R.T @ W)                 # (n, m): R_i K⁻¹ R_jᵀ
+        self._D[:n, base:n] = block
+        self._D[base:n, :n] = block.T
+        self.n = n
+        for j, k in enumerate(new):
+            self.slot[k] = base + j
+            self.x[k] = _key_x(self.reader, k)
+
+    def forget(self, x_min: float) -> None:
+        kept = [k for k in self.slot if self.x[k] >= x_min]
+        if len(kept) == len(self.slot):
+            return
+        idx = np.array([self.slot[k] for k in kept], dtype=int)
+        self._D[:len(kept), :len(kept)] = self._D[np.ix_(idx, idx)]
+        self.R = self.R[:, idx].tocsc()
+        self.n = len(kept)
+        self.slot = {k: j for j, k in enumerate(kept)}
+        self.x = {k: self.x[k] for k in kept}
+
+    def residual(self, rows: "_Rows") -> tuple[np.ndarray, np.ndarray]:
+        """H = B R Bᵀ [m N-1] and H′ = B′ R Bᵀ [N-1] at the rows' positions, (n_r, n_r)."""
+        C, C_h = self.coefficients(rows.rows)
+        n_r = C.shape[0]
+        CD = np.asarray(C @ self._D[:self.n, :self.n])
+        H = np.asarray(C @ CD.T)
+        H1 = np.asarray(C_h[n_r:2 * n_r] @ CD.T)
+        BP = rows.B
+        BL = BP * self.inv_lam
+        H -= BL @ BP.T
+        H1 -= rows.Bh[n_r:2 * n_r] @ BL.T
+        return 0.5 * (H + H.T), H1
+
+
+def _vehicle_side(model, ops, gam, irr, kin, wa, a_v, uw_v, vw_v, re_corr=None):
+    """ρ-inputs, F_r and g_v of the residual from the rail kinematics ``kin``
+    (``re_corr`` is added to the elastic rail velocity only)."""
     Bu, B1u, B2u, Bv, B1v, Ba = kin
     r_irr, rd_irr, rdd_irr = irr
     v = model.speed
     ra = wa * Ba + 2 * v * B1v + v * v * B2u + rdd_irr
     rv = Bv + v * B1u + rd_irr
-    re = Bv
+    re = Bv if re_corr is None else Bv + re_corr
     ru = Bu + r_irr
     rho = (model.M_rr @ ra + wa * (model.M_rq @ a_v) + model.C_rr @ rv + model.C_re @ re
            + model.C_rq @ vw_v + model.K_rr @ ru + model.K_rq @ uw_v)
@@ -118,19 +196,33 @@ def _contact_solve(model, ops, G, p0, g_v):
     return mu, x_v
 
 
-def _solve(model, rows: _Rows, s, ops, gam, irr, wa, u, v, a, u_v, v_v, a_v, diag_terms):
-    """x_s, x_v, B̂ x_s of (c_m M + c_c C + c_k K) x = g with S = diag(s).
+def _solve(model, rows: _Rows, s, ops, gam, irr, wa, u, v, a, u_v, v_v, a_v, diag_terms,
+           res=None):
+    """x_s, x_v, B̂ x_s, the kinematics and F_r − μ of (c_m M + c_c C + c_k K) x = g, S = diag(s).
 
-    ``diag_terms`` is the structure's own part of g_s (−α_m a − c̃ v − ω² u, weighted)."""
+    ``diag_terms`` is the structure's own part of g_s (−α_m a − c̃ v − ω² u, weighted).
+    ``res`` = (y_p, ẏ_p, H, c_k) adds the static residual: its predicted displacement and
+    velocity to the rail kinematics and, when H is given, ÿ = (H (F_r − μ) − y_p)/c_k to the
+    unknowns (module docstring)."""
     kin = rows.kinematics(u, v, a)
-    F_r, g_v = _vehicle_side(model, ops, gam, irr, kin, wa, a_v, u_v, v_v)
+    re_corr = None
+    if res is not None:
+        y_p, yd_p = res[0], res[1]
+        kin = (kin[0] + y_p, kin[1], kin[2], kin[3] + yd_p, kin[4], kin[5])
+        re_corr = res[4]
+    F_r, g_v = _vehicle_side(model, ops, gam, irr, kin, wa, a_v, u_v, v_v, re_corr)
     Z = rows.B.T / s[:, None]
     G = rows.Bh @ Z
     h = diag_terms / s[:, None]
     p0 = rows.Bh @ h + G @ F_r
+    if res is not None and res[2] is not None:
+        H, ck = res[2], res[3]
+        n = model.n_r
+        G[:n] += H / ck
+        p0[:n] += (H @ F_r - res[0]) / ck
     mu, x_v = _contact_solve(model, ops, G, p0, g_v)
     x_s = h + Z @ (F_r - mu)
-    return x_s, x_v, p0 - G @ mu, kin
+    return x_s, x_v, p0 - G @ mu, kin, F_r - mu
 
 
 def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_steps: int,
@@ -145,6 +237,10 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
     if not is_diagonal_modal(model):
         raise SolverError("integrate_modal needs a modal structure with diagonal damping")
     am, af, beta, gamma_n = scheme.alpha_m, scheme.alpha_f, scheme.beta, scheme.gamma
+    K_res = getattr(model.modal, "residual_K", None)
+    if K_res is not None and (am or af):
+        raise SolverError("the static residual of the system modes needs the Newmark scheme "
+                          "(analysis.integrator = 'newmark')")
     cm = 1.0 - am
     cc = (1.0 - af) * gamma_n * dt
     ck = (1.0 - af) * beta * dt * dt
@@ -153,23 +249,35 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
     c = _diag(model.C_s)
     lam = _diag(model.K_s)
     m = _diag(model.M_s)
-    n_s, n_v = model.n_s, model.n_v
+    n_s, n_v, n_r = model.n_s, model.n_v, model.n_r
     irr0 = _irregularity(model, excitation, 0.0)
     dtype = np.result_type(float, *irr0)
     rows = _Rows(model, 0.0)
     zs = np.zeros((n_s, n_col), dtype)
     zv = np.zeros((n_v, n_col), dtype)
+    zr = np.zeros((n_r, n_col), dtype)
+    stat = _StaticCompliance(K_res, model.reader, lam) if K_res is not None else None
     # static equilibrium (K, no convective terms), then the initial accelerations (M)
     ops_k = _small_ops(model, 0.0, 0.0, 1.0, False)
-    u_s, u_v, _, _ = _solve(model, rows, lam, ops_k, gam, irr0, 0.0, zs, zs, zs, zv, zv, zv,
-                            np.zeros_like(zs))
+    res = None if stat is None else (zr, zr, stat.residual(rows)[0], 1.0, None)
+    u_s, u_v, _, _, F0 = _solve(model, rows, lam, ops_k, gam, irr0, 0.0, zs, zs, zs, zv, zv,
+                                zv, np.zeros_like(zs), res)
+    y = yd = ydd = zr
+    re_y = None              # the convective part −v H′ F of the residual's elastic velocity
+    if stat is not None:
+        y = res[2] @ F0
+        re_y = -model.speed * (stat.residual(rows)[1] @ F0)
     ops_m = _small_ops(model, 1.0, 0.0, 0.0)
     v_s, v_v = zs, zv.copy()
-    a_s, a_v, p, kin = _solve(model, rows, m, ops_m, gam, irr0, 0.0, u_s, v_s, zs, u_v, v_v,
-                              zv, -lam[:, None] * u_s)
-    _emit_from(model, record, 0.0, rows, gam, irr0, u_s, v_s, a_s, u_v, v_v, a_v)
+    res = None if stat is None else (y, zr, None, 1.0, re_y)
+    a_s, a_v, p, kin, _ = _solve(model, rows, m, ops_m, gam, irr0, 0.0, u_s, v_s, zs, u_v,
+                                 v_v, zv, -lam[:, None] * u_s, res)
+    F_prev = F0
+    _emit_from(model, record, 0.0, rows, gam, irr0, u_s, v_s, a_s, u_v, v_v, a_v, y, yd, ydd,
+               re_y)
     ops = _small_ops(model, cm, cc, ck)
     s = cm * m + cc * c + ck * lam
+    bdt2, gdt = beta * dt * dt, gamma_n * dt
     for n in range(1, n_steps + 1):
         t1 = n * dt
         rows = _Rows(model, t1 - af * dt)
@@ -190,10 +298,23 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
         own += c[:, None] * vw_s
         own += lam[:, None] * uw_s
         own *= -1.0
-        x_s, x_v, p, kin = _solve(model, rows, s, ops, gam, irr, am, uw_s, vw_s, a_s, uw_v,
-                                  vw_v, a_v, own)
+        res = None
+        if stat is not None:
+            y_p = y + dt * yd + dt * dt * (0.5 - beta) * ydd
+            yd_p = yd + dt * (1 - gamma_n) * ydd
+            H, H1 = stat.residual(rows)
+            res = (y_p, yd_p, H, ck, -model.speed * (H1 @ F_prev))
+        x_s, x_v, p, kin, F1 = _solve(model, rows, s, ops, gam, irr, am, uw_s, vw_s, a_s,
+                                      uw_v, vw_v, a_v, own, res)
         del own
-        bdt2, gdt = beta * dt * dt, gamma_n * dt
+        if stat is not None:
+            F_prev = F1
+            y = H @ F1
+            re_y = -model.speed * (H1 @ F1)
+            ydd = (y - y_p) / bdt2
+            yd = yd_p + gdt * ydd
+            if n % 200 == 0:
+                stat.forget(model.positions(t1).min() - 2.0)
         up_s += bdt2 * x_s
         vp_s += gdt * x_s
         u_s, v_s, a_s = up_s, vp_s, x_s
@@ -207,27 +328,29 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
             if af:
                 irr_n = _irregularity(model, excitation, t1)
                 _emit_from(model, record, t1, _Rows(model, t1), gam, irr_n, u_s, v_s, a_s,
-                           u_v, v_v, a_v)
+                           u_v, v_v, a_v, y, yd, ydd, re_y)
             else:   # the step's rows: kinematics of u = u_p + βΔt² a from the products
-                nr = model.n_r
                 Bu, B1u, B2u, Bv, B1v, _ = kin
-                pa, p1, p2 = p[:nr], p[nr:2 * nr], p[2 * nr:]
+                pa, p1, p2 = p[:n_r], p[n_r:2 * n_r], p[2 * n_r:]
                 k1 = (Bu + bdt2 * pa, B1u + bdt2 * p1, B2u + bdt2 * p2, Bv + gdt * pa,
                       B1v + gdt * p1, pa)
-                _record(model, record, t1, k1, gam, irr, u_s, v_s, a_s, u_v, v_v, a_v)
+                _record(model, record, t1, k1, gam, irr, u_s, v_s, a_s, u_v, v_v, a_v, re_y)
 
 
-def _emit_from(model, record, t, rows: _Rows, gam, irr, u_s, v_s, a_s, u_v, v_v, a_v):
-    _record(model, record, t, rows.kinematics(u_s, v_s, a_s), gam, irr, u_s, v_s, a_s, u_v,
-            v_v, a_v)
+def _emit_from(model, record, t, rows: _Rows, gam, irr, u_s, v_s, a_s, u_v, v_v, a_v,
+               y, yd, ydd, re_y=None):
+    Bu, B1u, B2u, Bv, B1v, Ba = rows.kinematics(u_s, v_s, a_s)
+    _record(model, record, t, (Bu + y, B1u, B2u, Bv + yd, B1v, Ba + ydd), gam, irr, u_s,
+            v_s, a_s, u_v, v_v, a_v, re_y)
 
 
-def _record(model, record, t, kin, gam, irr, u_s, v_s, a_s, u_v, v_v, a_v):
+def _record(model, record, t, kin, gam, irr, u_s, v_s, a_s, u_v, v_v, a_v, re_corr=None):
     Bu, B1u, B2u, Bv, B1v, Ba = kin
     r_irr, rd_irr, rdd_irr = irr
     v = model.speed
     r = Bu + r_irr
     r_dot = Bv + v * B1u + rd_irr
     r_ddot = Ba + 2 * v * B1v + v * v * B2u + rdd_irr
-    F_r = _rail_force(model, gam, u_v, v_v, a_v, r, r_dot, r_ddot, Bv)
+    re_dot = Bv if re_corr is None else Bv + re_corr
+    F_r = _rail_force(model, gam, u_v, v_v, a_v, r, r_dot, r_ddot, re_dot)
     record(StepRecord(t, u_s, v_s, a_s, u_v, v_v, a_v, r, r_dot, r_ddot, F_r))

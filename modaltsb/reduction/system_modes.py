@@ -192,5 +192,6 @@ def system_modes(structure: Structure, cutoff_hz: float,
     Ct = (Ct + Ct.T) / 2
     n = lam.size
     C = sp.diags(np.diag(Ct)).tocsr() if damping == "diagonal" else Ct
+    Phi = np.ascontiguousarray(Phi)         # rows gathered by the contact rows each step
     return ModalStructure(Phi, lam, sp.identity(n, format="csr"), C,
                           sp.diags(lam).tocsr(), damping)

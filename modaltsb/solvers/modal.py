@@ -76,10 +76,9 @@ def _diag(A) -> np.ndarray:
 class _Rows:
     """Dense contact rows B̂ Φ of the modal structure at one set of positions."""
 
-    def __init__(self, model: CoupledModel, t: float):
+    def __init__(self, model: CoupledModel, t: float, Phi: np.ndarray):
         rows = model.reader.at(model.positions(t))
         self.rows = rows
-        Phi = model.modal.Phi
         n_r = model.n_r
         self.Bh = np.empty((3 * n_r, Phi.shape[1]))
         for j, A in enumerate((rows.B, rows.B1, rows.B2)):
@@ -250,9 +249,11 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
     lam = _diag(model.K_s)
     m = _diag(model.M_s)
     n_s, n_v, n_r = model.n_s, model.n_v, model.n_r
+    # the contact rows gather rows of Φ every step: C order (a copy if it came otherwise)
+    Phi = np.ascontiguousarray(model.modal.Phi)
     irr0 = _irregularity(model, excitation, 0.0)
     dtype = np.result_type(float, *irr0)
-    rows = _Rows(model, 0.0)
+    rows = _Rows(model, 0.0, Phi)
     zs = np.zeros((n_s, n_col), dtype)
     zv = np.zeros((n_v, n_col), dtype)
     zr = np.zeros((n_r, n_col), dtype)
@@ -280,7 +281,7 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
     bdt2, gdt = beta * dt * dt, gamma_n * dt
     for n in range(1, n_steps + 1):
         t1 = n * dt
-        rows = _Rows(model, t1 - af * dt)
+        rows = _Rows(model, t1 - af * dt, Phi)
         irr = _irregularity(model, excitation, t1)
         if af:
             irr_old = _irregularity(model, excitation, t1 - dt)
@@ -327,7 +328,7 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
         if n % record_every == 0:
             if af:
                 irr_n = _irregularity(model, excitation, t1)
-                _emit_from(model, record, t1, _Rows(model, t1), gam, irr_n, u_s, v_s, a_s,
+                _emit_from(model, record, t1, _Rows(model, t1, Phi), gam, irr_n, u_s, v_s, a_s,
                            u_v, v_v, a_v, y, yd, ydd, re_y)
             else:   # the step's rows: kinematics of u = u_p + βΔt² a from the products
                 Bu, B1u, B2u, Bv, B1v, _ = kin

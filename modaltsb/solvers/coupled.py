@@ -183,14 +183,40 @@ class _Compliance:
         self._D = np.zeros((64, 64))
         self.n = 0
 
-    def _add(self, keys: np.ndarray) -> None:
+    def _new(self, keys: np.ndarray):
+        """(keys, rows, R) of the DOFs in ``keys`` not cached yet (None if there are none);
+        R (n_s, m) holds their rows R_dᵀ as columns."""
         new = [int(k) for k in np.unique(keys[keys >= 0]) if int(k) not in self.slot]
         if not new:
-            return
+            return None
         rows = [self.reader.dof_rows(k) for k in new]
         R = np.zeros((self.n_s, len(new)))
         for j, (cols, vals) in enumerate(rows):
             R[cols, j] += vals
+        return new, rows, R
+
+    def _register(self, new: list, base: int) -> None:
+        for j, k in enumerate(new):
+            self.slot[k] = base + j
+            self.x[k] = _key_x(self.reader, k)
+
+    def _kept(self, x_min: float):
+        """(kept keys, their slots) of the nodes at or ahead of x_min; None if all are."""
+        kept = [k for k in self.slot if self.x[k] >= x_min]
+        if len(kept) == len(self.slot):
+            return None
+        return kept, np.array([self.slot[k] for k in kept], dtype=int)
+
+    def _relabel(self, kept: list) -> None:
+        self.n = len(kept)
+        self.slot = {k: j for j, k in enumerate(kept)}
+        self.x = {k: self.x[k] for k in kept}
+
+    def _add(self, keys: np.ndarray) -> None:
+        found = self._new(keys)
+        if found is None:
+            return
+        new, rows, R = found
         W = self.lu.solve(R)
         base, m = self.n, len(new)
         if base + m > self._Wt.shape[0]:
@@ -207,9 +233,7 @@ class _Compliance:
             d = self._Wt[:n, cols] @ vals          # R_j S⁻¹ R_iᵀ for every slot i
             self._D[base + j, :n] = d
             self._D[:n, base + j] = d               # S is symmetric
-        for j, k in enumerate(new):
-            self.slot[k] = base + j
-            self.x[k] = _key_x(self.reader, k)
+        self._register(new, base)
 
     def coefficients(self, rows: ContactRows):
         """(C, C_h): B = C R and [B; B'; B''] = C_h R on the cached slots (sparse)."""
@@ -238,15 +262,13 @@ class _Compliance:
 
     def forget(self, x_min: float) -> None:
         """Drop the slots of nodes behind x_min [m] (every wheel has passed them)."""
-        kept = [k for k in self.slot if self.x[k] >= x_min]
-        if len(kept) == len(self.slot):
+        found = self._kept(x_min)
+        if found is None:
             return
-        idx = np.array([self.slot[k] for k in kept], dtype=int)
+        kept, idx = found
         self._Wt[:len(kept)] = self._Wt[idx]
         self._D[:len(kept), :len(kept)] = self._D[np.ix_(idx, idx)]
-        self.n = len(kept)
-        self.slot = {k: j for j, k in enumerate(kept)}
-        self.x = {k: self.x[k] for k in kept}
+        self._relabel(kept)
 
 
 class _DenseFactor:
@@ -375,6 +397,25 @@ def _lu_solve(lu, b: np.ndarray) -> np.ndarray:
     return sla.lu_solve(lu, b, check_finite=False)
 
 
+def _contact_solve(model, ops, G, p0, g_v):
+    """μ and x_v of the contact system (the n_r unknowns of :func:`_eliminate`)."""
+    n_r, n_v = model.n_r, model.n_v
+    A = np.eye(n_r) + ops.X @ G
+    rhs = ops.X @ p0
+    Svg = None
+    if n_v:
+        Svg = _lu_solve(ops.Sv_lu, g_v)
+        A -= ops.Y @ (ops.SvW @ G)
+        rhs = rhs + ops.Y @ (Svg - ops.SvW @ p0)
+    try:
+        lu = sla.lu_factor(A, check_finite=False)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise SolverError(f"coupled contact system is singular: {exc}") from None
+    mu = _lu_solve(lu, rhs)
+    x_v = (Svg - ops.SvW @ (p0 - G @ mu)) if n_v else np.zeros((0, p0.shape[1]), p0.dtype)
+    return mu, x_v
+
+
 def _eliminate(model, rows, comp: _Compliance | None, S_s_lu, ops: _SmallOps, g_s, g_v):
     """Solve (cm M + cc C + ck K) [x_s; x_v] = [g_s; g_v] of the coupled system.
 
@@ -393,18 +434,7 @@ def _eliminate(model, rows, comp: _Compliance | None, S_s_lu, ops: _SmallOps, g_
         G = np.asarray(Bh @ Z)
     x0 = _solve_lu(S_s_lu, g_s)
     p0 = Bh @ x0
-    A = np.eye(n_r) + ops.X @ G
-    rhs = ops.X @ p0
-    if n_v:
-        Svg = _lu_solve(ops.Sv_lu, g_v)
-        A -= ops.Y @ (ops.SvW @ G)
-        rhs = rhs + ops.Y @ (Svg - ops.SvW @ p0)
-    try:
-        lu = sla.lu_factor(A, check_finite=False)
-    except (ValueError, np.linalg.LinAlgError) as exc:
-        raise SolverError(f"coupled contact system is singular: {exc}") from None
-    mu = _lu_solve(lu, rhs)
-    x_v = (Svg - ops.SvW @ (p0 - G @ mu)) if n_v else np.zeros((0, g_s.shape[1]), g_s.dtype)
+    mu, x_v = _contact_solve(model, ops, G, p0, g_v)
     if comp is None:
         x_s = x0 - Z @ mu
     elif mu.shape[1] <= 4:       # a second solve is cheaper than Wᵀ Cᵀ μ for few columns

@@ -51,9 +51,9 @@ from modaltsb.solvers.coupled import (
     Excitation,
     StepRecord,
     _Compliance,
+    _contact_solve,
     _factor,
     _irregularity,
-    _key_x,
     _lu_solve,
     _rail_force,
     _small_ops,
@@ -109,13 +109,10 @@ class _StaticCompliance(_Compliance):
         self.R = sp.csc_matrix((self.n_s, 0))          # columns: R_dᵀ of every slot
 
     def _add(self, keys: np.ndarray) -> None:
-        new = [int(k) for k in np.unique(keys[keys >= 0]) if int(k) not in self.slot]
-        if not new:
+        found = self._new(keys)
+        if found is None:
             return
-        rows = [self.reader.dof_rows(k) for k in new]
-        R = np.zeros((self.n_s, len(new)))
-        for j, (cols, vals) in enumerate(rows):
-            R[cols, j] += vals
+        new, _, R = found
         W = self.lu.solve(R)
         base, m = self.n, len(new)
         self.R = sp.hstack([self.R, sp.csc_matrix(R)]).tocsc()
@@ -128,20 +125,16 @@ class _StaticCompliance(_Compliance):
         self._D[:n, base:n] = block
         self._D[base:n, :n] = block.T
         self.n = n
-        for j, k in enumerate(new):
-            self.slot[k] = base + j
-            self.x[k] = _key_x(self.reader, k)
+        self._register(new, base)
 
     def forget(self, x_min: float) -> None:
-        kept = [k for k in self.slot if self.x[k] >= x_min]
-        if len(kept) == len(self.slot):
+        found = self._kept(x_min)
+        if found is None:
             return
-        idx = np.array([self.slot[k] for k in kept], dtype=int)
+        kept, idx = found
         self._D[:len(kept), :len(kept)] = self._D[np.ix_(idx, idx)]
         self.R = self.R[:, idx].tocsc()
-        self.n = len(kept)
-        self.slot = {k: j for j, k in enumerate(kept)}
-        self.x = {k: self.x[k] for k in kept}
+        self._relabel(kept)
 
     def residual(self, rows: "_Rows") -> tuple[np.ndarray, np.ndarray]:
         """H = B R Bᵀ [m N-1] and H′ = B′ R Bᵀ [N-1] at the rows' positions, (n_r, n_r)."""
@@ -174,25 +167,6 @@ def _vehicle_side(model, ops, gam, irr, kin, wa, a_v, uw_v, vw_v, re_corr=None):
            - model.K_qr @ ru)
     F_r = np.outer(model.f_r, gam) - rho
     return F_r, g_v
-
-
-def _contact_solve(model, ops, G, p0, g_v):
-    """μ, x_v of the contact system (as ``coupled._eliminate``)."""
-    n_r, n_v = model.n_r, model.n_v
-    A = np.eye(n_r) + ops.X @ G
-    rhs = ops.X @ p0
-    Svg = None
-    if n_v:
-        Svg = _lu_solve(ops.Sv_lu, g_v)
-        A -= ops.Y @ (ops.SvW @ G)
-        rhs = rhs + ops.Y @ (Svg - ops.SvW @ p0)
-    try:
-        lu = sla.lu_factor(A, check_finite=False)
-    except (ValueError, np.linalg.LinAlgError) as exc:
-        raise SolverError(f"coupled contact system is singular: {exc}") from None
-    mu = _lu_solve(lu, rhs)
-    x_v = (Svg - ops.SvW @ (p0 - G @ mu)) if n_v else np.zeros((0, p0.shape[1]), p0.dtype)
-    return mu, x_v
 
 
 def _solve(model, rows: _Rows, s, ops, gam, irr, wa, u, v, a, u_v, v_v, a_v, diag_terms,

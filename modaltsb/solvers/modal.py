@@ -64,7 +64,18 @@ __all__ = ["is_diagonal_modal", "integrate_modal"]
 
 
 def is_diagonal_modal(model: CoupledModel) -> bool:
-    """Whether the structure of ``model`` is modal with diagonal damping."""
+    """Whether the structure of ``model`` is modal with diagonal damping.
+
+    Parameters
+    ----------
+    model : CoupledModel
+        The coupled system.
+
+    Returns
+    -------
+    bool
+        True when :func:`integrate_modal` applies.
+    """
     return (model.modal is not None and model.n_s > 0
             and getattr(model.modal, "damping", "") == "diagonal")
 
@@ -204,8 +215,35 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
                     ) -> None:
     """:func:`~modaltsb.solvers.coupled.integrate` for a diagonal modal structure.
 
-    Same arguments, static start, records and errors as the general stepper (whose
-    module docstring gives the equations); see the module docstring for the algebra.
+    Same static start, records and errors as the general stepper (whose module docstring
+    gives the equations); see this module's docstring for the algebra.
+
+    Parameters
+    ----------
+    model : CoupledModel
+        The coupled system; ``model.modal`` with diagonal damping (and ``residual_K`` for
+        the static residual).
+    excitation : Excitation
+        Gravity weights and irregularity of the columns.
+    dt : float
+        Time step [s].
+    n_steps : int
+        Number of steps.
+    scheme : Scheme
+        Integration scheme (the static residual needs Newmark).
+    record : callable
+        Called with a :class:`~modaltsb.solvers.coupled.StepRecord` at t = 0 and every
+        ``record_every`` steps.
+    record_every : int
+        Keep every n-th step.
+    progress : callable, optional
+        Called as ``progress(step, n_steps)`` after every step.
+
+    Raises
+    ------
+    SolverError
+        Not a diagonal modal structure, the static residual with α ≠ 0, a non-finite state
+        (step, time and position in the message) or a singular contact system.
     """
     if not is_diagonal_modal(model):
         raise SolverError("integrate_modal needs a modal structure with diagonal damping")

@@ -67,7 +67,8 @@ def test_dispatch_and_refusal():
 
 
 SLOW = {**TINY, "reduction.method": "none", "analysis.speed_kmh": 20.0,
-        "analysis.check_stability": False, "reduction.system_cutoff_hz": 200.0}
+        "analysis.check_stability": False, "reduction.system_cutoff_hz": 200.0,
+        "analysis.duration": 0.45}
 
 
 def _rail_records(over):
@@ -77,30 +78,58 @@ def _rail_records(over):
     return rs, recs
 
 
+def _err(recs, ref, name, k, sel):
+    a, b = getattr(recs[k], name)[sel], getattr(ref[k], name)[sel]
+    return float(np.abs(a - b).max() / np.abs(b).max())
+
+
 def test_static_residual_restores_the_local_rail_flexibility():
     """Unreduced reference; 200 Hz of system modes drops the rail's bowl under the wheels
     (the contact displacements r are 25 % off at rest), the static residual R = K⁻¹ − ΦΛ⁻¹Φᵀ
-    restores it: exact at the static start, and for a slow train (quasi-static) within the
-    small dynamic transient of the start, vertical and lateral (the lateral inputs need the
-    convective part of the elastic rail velocity)."""
+    restores it: exact at the static start (r and, with the bowl moving with its wheel,
+    ṙ), and for a slow train (quasi-static) within the small dynamic transient of the
+    start, vertical and lateral, over 450 steps (the dropping of passed rail DOFs runs
+    twice).  The lateral forces need the convective part of the elastic rail velocity."""
     rs, ref = _rail_records({"reduction.system_modes": "none"})
     _, trunc = _rail_records({"reduction.system_residual": "none"})
     _, res = _rail_records({"reduction.system_residual": "static"})
     z = rs.input_dir == "Z"
+    every = slice(None)
+    assert _err(res, ref, "r", 0, every) < 1e-10
+    assert _err(res, ref, "r_dot", 0, every) < 1e-10
+    assert _err(trunc, ref, "r", 0, every) > 0.2
+    for sel in (z, ~z):
+        assert max(_err(res, ref, "r", k, sel) for k in range(len(ref))) < 2e-3
+        assert max(_err(trunc, ref, "r", k, sel) for k in range(len(ref))) > 5e-2
+    f_res = max(_err(res, ref, "F_r", k, ~z) for k in range(len(ref)))
+    f_trunc = max(_err(trunc, ref, "F_r", k, ~z) for k in range(len(ref)))
+    assert f_res < 1e-2 and f_res < f_trunc / 5
 
-    def err(recs, k, sel):
-        return float(np.abs(recs[k].r[sel] - ref[k].r[sel]).max()
-                     / np.abs(ref[k].r[sel]).max())
 
-    assert err(res, 0, slice(None)) < 1e-10
-    assert err(trunc, 0, slice(None)) > 0.2
-    for k in range(1, len(ref)):
-        for sel in (z, ~z):
-            assert err(res, k, sel) < 1e-2 * err(trunc, k, sel) + 5e-3, k
-    assert max(err(res, k, ~z) for k in range(len(ref))) < 2e-3
-    # the wheel forces follow the same static rail: consistent with the reference
-    assert float(np.abs(res[-1].F_r - ref[-1].F_r).max()) < 1e-2 * float(
-        np.abs(ref[-1].F_r).max())
+def test_dropping_passed_rail_dofs_changes_nothing(monkeypatch):
+    from modaltsb.solvers import modal
+    dropped = []
+    forget = modal._StaticCompliance.forget
+
+    def counting(self, x_min):
+        n = self.n
+        forget(self, x_min)
+        dropped.append(n - self.n)
+
+    monkeypatch.setattr(modal._StaticCompliance, "forget", counting)
+    _, kept = _rail_records({"reduction.system_residual": "static"})
+    assert sum(dropped) > 0                       # the run did drop passed DOFs
+    monkeypatch.setattr(modal._StaticCompliance, "forget", lambda self, x_min: None)
+    _, never = _rail_records({"reduction.system_residual": "static"})
+    for a, b in zip(kept, never):
+        assert np.allclose(a.F_r, b.F_r, rtol=1e-12, atol=1e-9)
+
+
+def test_static_residual_needs_newmark_in_the_stepper_too():
+    rs = setup(modaltsb.load_case(overrides={**TINY, "reduction.system_residual": "static"}))
+    with pytest.raises(modaltsb.errors.SolverError, match="Newmark"):
+        integrate_modal(rs.model, Excitation(np.ones(1)), rs.dt, 1,
+                        Scheme.generalized_alpha(0.8), lambda r: None)
 
 
 @pytest.mark.parametrize("over, key", [

@@ -104,17 +104,20 @@ def _sliced_lanczos(K, M, lam_max: float, chunk: int = 300,
     K, M = sp.csc_matrix(K), sp.csc_matrix(M)
     lo, sigma = 0.0, 0.0        # every eigenvalue below lo has been found
     vals, vecs = [], []
-    step = None
     while lo <= lam_max:
         k = min(chunk, n - 2 - sum(v.shape[1] for v in vecs))
         if k < 1:
-            break
+            raise SolverError(f"system modes: the cut-off {math.sqrt(lam_max) / (2 * math.pi):.4g}"
+                              " Hz reaches the top of the spectrum; use a lower "
+                              "reduction.system_cutoff_hz or system_cutoff_hz = inf (dense)")
         try:
             w, V = spla.eigsh(K, k=k, M=M, sigma=sigma, which="LM")
         except (spla.ArpackNoConvergence, RuntimeError) as exc:
             raise SolverError(f"system modes: Lanczos failed at σ = {sigma:.4g} ({exc})") \
                 from None
         d = float(np.max(np.abs(w - sigma)))
+        if not d > 0:
+            raise SolverError(f"system modes: degenerate Lanczos slice at σ = {sigma:.4g}")
         if sigma - d > lo and vals:          # a gap between this slice and the last
             sigma = 0.5 * (lo + sigma)
             continue
@@ -123,7 +126,6 @@ def _sliced_lanczos(K, M, lam_max: float, chunk: int = 300,
         vals.append(w[keep])
         vecs.append(V[:, keep])
         lo = hi
-        step = d if step is None else 0.5 * (step + d)
         sigma = lo + 0.8 * d
     lam = np.concatenate(vals)
     Phi = np.hstack(vecs)

@@ -32,9 +32,10 @@ touched rail DOFs comes from one factorisation of K, the modal part from B Φ). 
 integrated as a Newmark variable of the contact unknowns: ÿ_{n+1} = (H (F_r − μ) − y_p)/(βΔt²)
 adds H/(βΔt²) to the displacement block of G and (H F_r − y_p)/(βΔt²) to p0; the rail
 kinematics get r += y, ṙ += ẏ, r̈ += ÿ, and the elastic rail velocity of the creepages
-ṙ_e += ẏ (the convective part −v B′ R Bᵀ F of a bowl moving with its wheel is left out).
-The residual modes have no inertia and no damping of their own.  Accuracy against the
-unreduced model: docs/theory.md §8.
+ṙ_e += ẏ − v B′ R Bᵀ F (the bowl moving with its wheel; F of the previous step, and the
+same term in the recorded forces).  At the static start ẏ = v B′ R Bᵀ F (ṙ_e = 0).  The
+residual modes have no inertia and no damping of their own.  Accuracy against the
+unreduced model: docs/theory.md §6.
 """
 
 from __future__ import annotations
@@ -42,7 +43,6 @@ from __future__ import annotations
 from typing import Callable
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
 
 from modaltsb.errors import SolverError
@@ -54,7 +54,6 @@ from modaltsb.solvers.coupled import (
     _contact_solve,
     _factor,
     _irregularity,
-    _lu_solve,
     _rail_force,
     _small_ops,
 )
@@ -277,12 +276,13 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
                                 zv, np.zeros_like(zs), res)
     y = yd = ydd = zr
     re_y = None              # the convective part −v H′ F of the residual's elastic velocity
-    if stat is not None:
+    if stat is not None:       # at rest: the bowl moves with its wheel, ṙ_e = 0, ṙ = v B′ y
         y = res[2] @ F0
         re_y = -model.speed * (stat.residual(rows)[1] @ F0)
+        yd = -re_y
     ops_m = _small_ops(model, 1.0, 0.0, 0.0)
     v_s, v_v = zs, zv.copy()
-    res = None if stat is None else (y, zr, None, 1.0, re_y)
+    res = None if stat is None else (y, yd, None, 1.0, re_y)
     a_s, a_v, p, kin, _ = _solve(model, rows, m, ops_m, gam, irr0, 0.0, u_s, v_s, zs, u_v,
                                  v_v, zv, -lam[:, None] * u_s, res)
     F_prev = F0
@@ -323,7 +323,7 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
         if stat is not None:
             F_prev = F1
             y = H @ F1
-            re_y = -model.speed * (H1 @ F1)
+            re_y = res[4]          # the lagged convective term this step was solved with
             ydd = (y - y_p) / bdt2
             yd = yd_p + gdt * ydd
             if n % 200 == 0:

@@ -9,12 +9,10 @@ import modaltsb
 from modaltsb.cache import DiskCache
 from modaltsb.cli import main
 
+from cases import ONE_SPAN
+
 TINY = {
-    "bridge.n_spans": 1, "bridge.span_length": 10.0, "bridge.girder_elements": 4,
-    "approach.length_before": 30.0, "approach.length_after": 10.0,
-    "approach.segment_length": 10.0, "track.fastener_spacing": 1.25,
-    "train.cars": ["trailer"], "analysis.run_in": 1.0, "analysis.speed_kmh": 200.0,
-    "analysis.dt": 1e-3, "analysis.duration": 0.02,
+    **ONE_SPAN, "analysis.duration": 0.02,
     "reduction.system_modes": "truncated", "reduction.system_cutoff_hz": 500.0,
     "reduction.system_damping": "diagonal",
 }

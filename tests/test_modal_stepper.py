@@ -11,12 +11,10 @@ from modaltsb.solvers.deterministic import setup
 from modaltsb.solvers.modal import integrate_modal, is_diagonal_modal
 from modaltsb.solvers.newmark import Scheme
 
+from cases import ONE_SPAN
+
 TINY = {
-    "bridge.n_spans": 1, "bridge.span_length": 10.0, "bridge.girder_elements": 4,
-    "approach.length_before": 30.0, "approach.length_after": 10.0,
-    "approach.segment_length": 10.0, "track.fastener_spacing": 1.25,
-    "train.cars": ["trailer"], "analysis.run_in": 1.0, "analysis.speed_kmh": 200.0,
-    "analysis.dt": 1e-3, "analysis.duration": 0.05, "reduction.cutoff_hz": 200.0,
+    **ONE_SPAN, "analysis.duration": 0.05, "reduction.cutoff_hz": 200.0,
     "reduction.system_modes": "truncated", "reduction.system_cutoff_hz": 1000.0,
     "reduction.system_damping": "diagonal",
 }

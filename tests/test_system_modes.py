@@ -8,13 +8,9 @@ import modaltsb
 from modaltsb.reduction.synthesis import build_structure
 from modaltsb.reduction.system_modes import system_modes
 
-TINY = {
-    "bridge.n_spans": 1, "bridge.span_length": 10.0, "bridge.girder_elements": 4,
-    "approach.length_before": 30.0, "approach.length_after": 10.0,
-    "approach.segment_length": 10.0, "track.fastener_spacing": 1.25,
-    "train.cars": ["trailer"], "analysis.run_in": 1.0, "analysis.speed_kmh": 200.0,
-    "analysis.dt": 1e-3, "analysis.duration": 0.08, "reduction.cutoff_hz": 200.0,
-}
+from cases import ONE_SPAN
+
+TINY = {**ONE_SPAN, "analysis.duration": 0.08, "reduction.cutoff_hz": 200.0}
 NAMES = ("girder_disp_z", "rail_disp_z", "wheel_force_z", "wheel_force_y", "carbody_acc_z")
 
 

@@ -246,9 +246,15 @@ class _Compliance:
                 for dv in range(3)]
         return mats[0], sp.vstack(mats).tocsr()
 
+    def restricted(self, C, C_h):
+        """(C, C_h, D) on the slots the rows use only (a few hundred of the cached ones)."""
+        used = np.unique(C_h.indices)
+        return C[:, used], C_h[:, used], self._D[np.ix_(used, used)]
+
     def G(self, C, C_h) -> np.ndarray:
         """[B; B'; B''] S⁻¹ Bᵀ = C_h D Cᵀ, shape (3 n_r, n_r)."""
-        CD = np.asarray(C @ self._D[:self.n, :self.n])       # (n_r, n); D symmetric
+        C, C_h, D = self.restricted(C, C_h)
+        CD = np.asarray(C @ D)                                # (n_r, n_used); D symmetric
         return np.asarray(C_h @ CD.T)
 
     def apply(self, C, mu: np.ndarray) -> np.ndarray:
@@ -301,18 +307,23 @@ def _irregularity(model: CoupledModel, exc: Excitation, t: float):
     return r, v * r1, v * v * r2
 
 
+def _total_inputs(v, Bu, B1u, B2u, Bv, B1v, Ba, irr):
+    """Total r, ṙ, r̈ at the inputs from the rail products (B u, B′u, B″u, B v, B′v, B a)
+    and the irregularity (r, ṙ, r̈); v the speed [m s-1]."""
+    r_irr, rd_irr, rdd_irr = irr
+    return (Bu + r_irr, Bv + v * B1u + rd_irr,
+            Ba + 2 * v * B1v + v * v * B2u + rdd_irr)
+
+
 def _rho_inputs(model, rows, u_s, v_s, a_s, r_irr, rd_irr, rdd_irr):
     """Total r, ṙ, r̈ and ṙ_e at the inputs from a structural state (and irregularity)."""
-    v = model.speed
     if rows is None:
         z = np.zeros_like(r_irr)
         return r_irr, rd_irr, rdd_irr, z
     B, B1, B2 = rows.B, rows.B1, rows.B2
-    r_e = B @ u_s
     re_dot = B @ v_s
-    r = r_e + r_irr
-    r_dot = re_dot + v * (B1 @ u_s) + rd_irr
-    r_ddot = B @ a_s + 2 * v * (B1 @ v_s) + v * v * (B2 @ u_s) + rdd_irr
+    r, r_dot, r_ddot = _total_inputs(model.speed, B @ u_s, B1 @ u_s, B2 @ u_s, re_dot,
+                                     B1 @ v_s, B @ a_s, (r_irr, rd_irr, rdd_irr))
     return r, r_dot, r_ddot, re_dot
 
 
@@ -321,6 +332,17 @@ def _rail_force(model, gamma, u_v, v_v, a_v, r, r_dot, r_ddot, re_dot):
     return (np.outer(model.f_r, gamma) - model.M_rq @ a_v - model.M_rr @ r_ddot
             - model.C_rq @ v_v - model.C_rr @ r_dot - model.C_re @ re_dot
             - model.K_rq @ u_v - model.K_rr @ r)
+
+
+def _vehicle_terms(model, gamma, ra, rv, re, ru, wa, wv, wu, a_v, v_v, u_v):
+    """F_r = f_r γ − ρ (the force on the rails) and g_v of the residual, from the inputs'
+    r̈, ṙ, ṙ_e, r (``ra``, ``rv``, ``re``, ``ru``) and the weighted vehicle states."""
+    rho = (model.M_rr @ ra + wa * (model.M_rq @ a_v) + model.C_rr @ rv + model.C_re @ re
+           + wv * (model.C_rq @ v_v) + model.K_rr @ ru + wu * (model.K_rq @ u_v))
+    g_v = (np.outer(model.f_q, gamma) - wa * (model.M_v @ a_v) - wv * (model.C_v @ v_v)
+           - wu * (model.K_v @ u_v) - model.M_qr @ ra - model.C_qr @ rv - model.C_qe @ re
+           - model.K_qr @ ru)
+    return np.outer(model.f_r, gamma) - rho, g_v
 
 
 def _residual(model, rows, gamma, irr, wu, wv, wa, u_s, v_s, a_s, u_v, v_v, a_v):
@@ -338,16 +360,9 @@ def _residual(model, rows, gamma, irr, wu, wv, wa, u_s, v_s, a_s, u_v, v_v, a_v)
         ru = wu * (B @ u_s)
     else:
         ra = rv = re = ru = np.zeros_like(r_irr)
-    ra = ra + rdd_irr
-    rv = rv + rd_irr
-    ru = ru + r_irr
-    rho = (model.M_rr @ ra + wa * (model.M_rq @ a_v) + model.C_rr @ rv + model.C_re @ re
-           + wv * (model.C_rq @ v_v) + model.K_rr @ ru + wu * (model.K_rq @ u_v))
-    g_v = (np.outer(model.f_q, gamma) - wa * (model.M_v @ a_v) - wv * (model.C_v @ v_v)
-           - wu * (model.K_v @ u_v) - model.M_qr @ ra - model.C_qr @ rv - model.C_qe @ re
-           - model.K_qr @ ru)
+    F_r, g_v = _vehicle_terms(model, gamma, ra + rdd_irr, rv + rd_irr, re, ru + r_irr,
+                              wa, wv, wu, a_v, v_v, u_v)
     if model.n_s:
-        F_r = np.outer(model.f_r, gamma) - rho
         g_s = rows.B.T @ F_r - wa * (model.M_s @ a_s) - wv * (model.C_s @ v_s) \
             - wu * (model.K_s @ u_s)
     else:

@@ -56,6 +56,8 @@ from modaltsb.solvers.coupled import (
     _irregularity,
     _rail_force,
     _small_ops,
+    _total_inputs,
+    _vehicle_terms,
 )
 from modaltsb.solvers.newmark import Scheme
 
@@ -75,8 +77,7 @@ def is_diagonal_modal(model: CoupledModel) -> bool:
     bool
         True when :func:`integrate_modal` applies.
     """
-    return (model.modal is not None and model.n_s > 0
-            and getattr(model.modal, "damping", "") == "diagonal")
+    return model.modal is not None and model.n_s > 0 and model.modal.damping == "diagonal"
 
 
 def _diag(A) -> np.ndarray:
@@ -148,9 +149,9 @@ class _StaticCompliance(_Compliance):
 
     def residual(self, rows: "_Rows") -> tuple[np.ndarray, np.ndarray]:
         """H = B R Bᵀ [m N-1] and H′ = B′ R Bᵀ [N-1] at the rows' positions, (n_r, n_r)."""
-        C, C_h = self.coefficients(rows.rows)
+        C, C_h, D = self.restricted(*self.coefficients(rows.rows))
         n_r = C.shape[0]
-        CD = np.asarray(C @ self._D[:self.n, :self.n])
+        CD = np.asarray(C @ D)
         H = np.asarray(C @ CD.T)
         H1 = np.asarray(C_h[n_r:2 * n_r] @ CD.T)
         BP = rows.B
@@ -160,23 +161,13 @@ class _StaticCompliance(_Compliance):
         return 0.5 * (H + H.T), H1
 
 
-def _vehicle_side(model, ops, gam, irr, kin, wa, a_v, uw_v, vw_v, re_corr=None):
-    """ρ-inputs, F_r and g_v of the residual from the rail kinematics ``kin``
+def _vehicle_side(model, gam, irr, kin, wa, a_v, uw_v, vw_v, re_corr=None):
+    """F_r and g_v of the residual from the rail products ``kin``
     (``re_corr`` is added to the elastic rail velocity only)."""
     Bu, B1u, B2u, Bv, B1v, Ba = kin
-    r_irr, rd_irr, rdd_irr = irr
-    v = model.speed
-    ra = wa * Ba + 2 * v * B1v + v * v * B2u + rdd_irr
-    rv = Bv + v * B1u + rd_irr
+    ru, rv, ra = _total_inputs(model.speed, Bu, B1u, B2u, Bv, B1v, wa * Ba, irr)
     re = Bv if re_corr is None else Bv + re_corr
-    ru = Bu + r_irr
-    rho = (model.M_rr @ ra + wa * (model.M_rq @ a_v) + model.C_rr @ rv + model.C_re @ re
-           + model.C_rq @ vw_v + model.K_rr @ ru + model.K_rq @ uw_v)
-    g_v = (np.outer(model.f_q, gam) - wa * (model.M_v @ a_v) - model.C_v @ vw_v
-           - model.K_v @ uw_v - model.M_qr @ ra - model.C_qr @ rv - model.C_qe @ re
-           - model.K_qr @ ru)
-    F_r = np.outer(model.f_r, gam) - rho
-    return F_r, g_v
+    return _vehicle_terms(model, gam, ra, rv, re, ru, wa, 1.0, 1.0, a_v, vw_v, uw_v)
 
 
 def _solve(model, rows: _Rows, s, ops, gam, irr, wa, u, v, a, u_v, v_v, a_v, diag_terms,
@@ -184,16 +175,16 @@ def _solve(model, rows: _Rows, s, ops, gam, irr, wa, u, v, a, u_v, v_v, a_v, dia
     """x_s, x_v, B̂ x_s, the kinematics and F_r − μ of (c_m M + c_c C + c_k K) x = g, S = diag(s).
 
     ``diag_terms`` is the structure's own part of g_s (−α_m a − c̃ v − ω² u, weighted).
-    ``res`` = (y_p, ẏ_p, H, c_k) adds the static residual: its predicted displacement and
-    velocity to the rail kinematics and, when H is given, ÿ = (H (F_r − μ) − y_p)/c_k to the
-    unknowns (module docstring)."""
+    ``res`` = (y_p, ẏ_p, H, c_k, c_e) adds the static residual: its predicted displacement
+    and velocity to the rail kinematics, c_e to the elastic rail velocity and, when H is
+    given, ÿ = (H (F_r − μ) − y_p)/c_k to the unknowns (module docstring)."""
     kin = rows.kinematics(u, v, a)
     re_corr = None
     if res is not None:
         y_p, yd_p = res[0], res[1]
         kin = (kin[0] + y_p, kin[1], kin[2], kin[3] + yd_p, kin[4], kin[5])
         re_corr = res[4]
-    F_r, g_v = _vehicle_side(model, ops, gam, irr, kin, wa, a_v, u_v, v_v, re_corr)
+    F_r, g_v = _vehicle_side(model, gam, irr, kin, wa, a_v, u_v, v_v, re_corr)
     Z = rows.B.T / s[:, None]
     G = rows.Bh @ Z
     h = diag_terms / s[:, None]
@@ -247,7 +238,7 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
     if not is_diagonal_modal(model):
         raise SolverError("integrate_modal needs a modal structure with diagonal damping")
     am, af, beta, gamma_n = scheme.alpha_m, scheme.alpha_f, scheme.beta, scheme.gamma
-    K_res = getattr(model.modal, "residual_K", None)
+    K_res = model.modal.residual_K
     if K_res is not None and (am or af):
         raise SolverError("the static residual of the system modes needs the Newmark scheme "
                           "(analysis.integrator = 'newmark')")
@@ -271,14 +262,15 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
     stat = _StaticCompliance(K_res, model.reader, lam) if K_res is not None else None
     # static equilibrium (K, no convective terms), then the initial accelerations (M)
     ops_k = _small_ops(model, 0.0, 0.0, 1.0, False)
-    res = None if stat is None else (zr, zr, stat.residual(rows)[0], 1.0, None)
+    H0, H1 = (None, None) if stat is None else stat.residual(rows)
+    res = None if stat is None else (zr, zr, H0, 1.0, None)
     u_s, u_v, _, _, F0 = _solve(model, rows, lam, ops_k, gam, irr0, 0.0, zs, zs, zs, zv, zv,
                                 zv, np.zeros_like(zs), res)
     y = yd = ydd = zr
     re_y = None              # the convective part −v H′ F of the residual's elastic velocity
     if stat is not None:       # at rest: the bowl moves with its wheel, ṙ_e = 0, ṙ = v B′ y
-        y = res[2] @ F0
-        re_y = -model.speed * (stat.residual(rows)[1] @ F0)
+        y = H0 @ F0
+        re_y = -model.speed * (H1 @ F0)
         yd = -re_y
     ops_m = _small_ops(model, 1.0, 0.0, 0.0)
     v_s, v_v = zs, zv.copy()
@@ -358,12 +350,8 @@ def _emit_from(model, record, t, rows: _Rows, gam, irr, u_s, v_s, a_s, u_v, v_v,
 
 
 def _record(model, record, t, kin, gam, irr, u_s, v_s, a_s, u_v, v_v, a_v, re_corr=None):
-    Bu, B1u, B2u, Bv, B1v, Ba = kin
-    r_irr, rd_irr, rdd_irr = irr
-    v = model.speed
-    r = Bu + r_irr
-    r_dot = Bv + v * B1u + rd_irr
-    r_ddot = Ba + 2 * v * B1v + v * v * B2u + rdd_irr
+    r, r_dot, r_ddot = _total_inputs(model.speed, *kin, irr)
+    Bv = kin[3]
     re_dot = Bv if re_corr is None else Bv + re_corr
     F_r = _rail_force(model, gam, u_v, v_v, a_v, r, r_dot, r_ddot, re_dot)
     record(StepRecord(t, u_s, v_s, a_s, u_v, v_v, a_v, r, r_dot, r_ddot, F_r))

@@ -315,6 +315,28 @@ def _total_inputs(v, Bu, B1u, B2u, Bv, B1v, Ba, irr):
             Ba + 2 * v * B1v + v * v * B2u + rdd_irr)
 
 
+def _step_irregularity(model: CoupledModel, exc: Excitation, t1: float, dt: float,
+                       af: float):
+    """Irregularity inputs of the step to t1, weighted as the loads in newmark.py:
+    (1 − α_f) f_{n+1} + α_f f_n."""
+    irr = _irregularity(model, exc, t1)
+    if af:
+        irr_old = _irregularity(model, exc, t1 - dt)
+        irr = tuple((1 - af) * b + af * a for a, b in zip(irr_old, irr))
+    return irr
+
+
+def _predict(u, v, a, dt: float, scheme: Scheme):
+    """Newmark predictors u_p, v_p (newmark.py's convention) and the α_f-weighted states
+    u_w = α_f u + (1 − α_f) u_p, v_w likewise (the predictors themselves when α_f = 0)."""
+    beta, gamma_n, af = scheme.beta, scheme.gamma, scheme.alpha_f
+    up = u + dt * v + dt * dt * (0.5 - beta) * a
+    vp = v + dt * (1 - gamma_n) * a
+    if not af:
+        return up, vp, up, vp
+    return up, vp, af * u + (1 - af) * up, af * v + (1 - af) * vp
+
+
 def _rho_inputs(model, rows, u_s, v_s, a_s, r_irr, rd_irr, rdd_irr):
     """Total r, ṙ, r̈ and ṙ_e at the inputs from a structural state (and irregularity)."""
     if rows is None:
@@ -549,17 +571,9 @@ def integrate(model: CoupledModel, excitation: Excitation, dt: float, n_steps: i
         t1 = n * dt
         tw = t1 - af * dt
         rows = model.contact(tw)
-        irr = _irregularity(model, excitation, t1)
-        if af:   # loads weighted as in newmark.py: (1 − α_f) f_{n+1} + α_f f_n
-            irr_old = _irregularity(model, excitation, t1 - dt)
-            irr = tuple((1 - af) * b + af * a for a, b in zip(irr_old, irr))
-        # predictors (helper's convention, newmark.py)
-        up_s = u_s + dt * v_s + dt * dt * (0.5 - beta) * a_s
-        vp_s = v_s + dt * (1 - gamma_n) * a_s
-        up_v = u_v + dt * v_v + dt * dt * (0.5 - beta) * a_v
-        vp_v = v_v + dt * (1 - gamma_n) * a_v
-        uw_s, vw_s = af * u_s + (1 - af) * up_s, af * v_s + (1 - af) * vp_s
-        uw_v, vw_v = af * u_v + (1 - af) * up_v, af * v_v + (1 - af) * vp_v
+        irr = _step_irregularity(model, excitation, t1, dt, af)
+        up_s, vp_s, uw_s, vw_s = _predict(u_s, v_s, a_s, dt, scheme)
+        up_v, vp_v, uw_v, vw_v = _predict(u_v, v_v, a_v, dt, scheme)
         g_s, g_v = _residual(model, rows, gam, irr, 1.0, 1.0, am, uw_s, vw_s, a_s, uw_v, vw_v,
                              a_v)
         a1_s, a1_v = _eliminate(model, rows, comp, S_lu, ops, g_s, g_v)

@@ -54,8 +54,10 @@ from modaltsb.solvers.coupled import (
     _contact_solve,
     _factor,
     _irregularity,
+    _predict,
     _rail_force,
     _small_ops,
+    _step_irregularity,
     _total_inputs,
     _vehicle_terms,
 )
@@ -286,19 +288,9 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
     for n in range(1, n_steps + 1):
         t1 = n * dt
         rows = _Rows(model, t1 - af * dt, Phi)
-        irr = _irregularity(model, excitation, t1)
-        if af:
-            irr_old = _irregularity(model, excitation, t1 - dt)
-            irr = tuple((1 - af) * b + af * a for a, b in zip(irr_old, irr))
-        up_s = u_s + dt * v_s + dt * dt * (0.5 - beta) * a_s
-        vp_s = v_s + dt * (1 - gamma_n) * a_s
-        up_v = u_v + dt * v_v + dt * dt * (0.5 - beta) * a_v
-        vp_v = v_v + dt * (1 - gamma_n) * a_v
-        if af:
-            uw_s, vw_s = af * u_s + (1 - af) * up_s, af * v_s + (1 - af) * vp_s
-            uw_v, vw_v = af * u_v + (1 - af) * up_v, af * v_v + (1 - af) * vp_v
-        else:
-            uw_s, vw_s, uw_v, vw_v = up_s, vp_s, up_v, vp_v
+        irr = _step_irregularity(model, excitation, t1, dt, af)
+        up_s, vp_s, uw_s, vw_s = _predict(u_s, v_s, a_s, dt, scheme)
+        up_v, vp_v, uw_v, vw_v = _predict(u_v, v_v, a_v, dt, scheme)
         own = (am * m)[:, None] * a_s
         own += c[:, None] * vw_s
         own += lam[:, None] * uw_s

@@ -244,6 +244,9 @@ class Analysis:
     block_memory_mb: float = key("PEM and Monte Carlo: memory for the state of one block "
                                  "of columns integrated together (more columns per block: "
                                  "fewer passes over the crossing)", "MB", gt=0)
+    workers: int = key("PEM and Monte Carlo: worker processes that integrate blocks of "
+                       "columns at the same time (1: all blocks in this process; > 1 needs "
+                       "the fork start method: Linux, macOS)", "1", ge=1)
     speed_kmh: float = key("train speed", "km h-1", gt=0)
     dt: float = key("time step (0: automatic, steps_per_period steps per period of the "
                     "highest frequency to resolve)", "s", ge=0)

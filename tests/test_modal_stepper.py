@@ -21,8 +21,12 @@ TINY = {
 
 
 def _records(model, exc, rs, scheme, fn):
+    """The records, copied (the arrays of a StepRecord are valid during the callback)."""
     recs = []
-    fn(model, exc, rs.dt, rs.n_steps, scheme, recs.append)
+    fn(model, exc, rs.dt, rs.n_steps, scheme,
+       lambda rec: recs.append(dataclasses.replace(rec, **{
+           f.name: np.array(getattr(rec, f.name)) for f in dataclasses.fields(rec)
+           if f.name != "t"})))
     return recs
 
 
@@ -71,9 +75,7 @@ SLOW = {**TINY, "reduction.method": "none", "analysis.speed_kmh": 20.0,
 
 def _rail_records(over):
     rs = setup(modaltsb.load_case(overrides={**SLOW, **over}))
-    recs = []
-    integrate(rs.model, Excitation(np.ones(1)), rs.dt, rs.n_steps, rs.scheme, recs.append)
-    return rs, recs
+    return rs, _records(rs.model, Excitation(np.ones(1)), rs, rs.scheme, integrate)
 
 
 def _err(recs, ref, name, k, sel):

@@ -62,9 +62,16 @@ def test_reproducible_and_independent_of_blocks():
     rsr = random_setup(case)
     a = sample_moments(rsr, 12)
     b = sample_moments(rsr, 12, block_columns=5)
-    for name in ("carbody_acc_z", "wheel_force_z", "derailment_coefficient"):
-        assert np.allclose(a.s2[name], b.s2[name], rtol=1e-10, atol=0)
-        assert np.allclose(a.sample_max[name], b.sample_max[name], rtol=1e-12, atol=0)
+    forked = sample_moments(random_setup(case.replace({"analysis.workers": 3})), 12,
+                            block_columns=5)
+    for other in (b, forked):
+        for name in ("carbody_acc_z", "wheel_force_z", "derailment_coefficient"):
+            assert np.allclose(a.s1[name], other.s1[name], rtol=1e-10, atol=1e-12 * np.abs(
+                a.s1[name]).max())
+            assert np.allclose(a.s2[name], other.s2[name], rtol=1e-10, atol=0)
+            assert np.allclose(a.sample_max[name], other.sample_max[name], rtol=1e-12, atol=0)
+        for name in ("carbody_acc_z", "wheel_force_z"):
+            assert np.allclose(a.mean[name], other.mean[name], rtol=1e-12, atol=0)
     ds1 = run(case.replace({"analysis.method": "monte_carlo"}))
     ds2 = run(case.replace({"analysis.method": "monte_carlo"}))
     assert ds1.attrs["method"] == "monte_carlo" and ds1.attrs["seed"] == case.analysis.seed

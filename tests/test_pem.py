@@ -230,10 +230,17 @@ def test_blocks_do_not_change_the_result():
     rsr = random_setup(case)
     one = pseudo_moments(rsr)
     many = pseudo_moments(rsr, block_columns=41)
-    for name in ("carbody_acc_z", "wheel_force_z"):
-        assert np.allclose(one.var[name], many.var[name], rtol=1e-10, atol=0)
-        assert np.allclose(one.var_dot[name], many.var_dot[name], rtol=1e-10, atol=0)
-        assert np.allclose(one.mean[name], many.mean[name], rtol=1e-12, atol=0)
+    # the same blocks in two worker processes, with the steps of both counted
+    seen = []
+    forked = pseudo_moments(random_setup(case.replace({"analysis.workers": 2})),
+                            block_columns=41, progress=lambda n, total: seen.append((n, total)))
+    assert seen[-1] == (4 * rsr.run.n_steps, 4 * rsr.run.n_steps)      # 130 → 4 blocks
+    for other in (many, forked):
+        for name in ("carbody_acc_z", "wheel_force_z"):
+            assert np.allclose(one.var[name], other.var[name], rtol=1e-10, atol=0)
+            assert np.allclose(one.var_dot[name], other.var_dot[name], rtol=1e-10, atol=0)
+            assert np.allclose(one.cross[name], other.cross[name], rtol=1e-10, atol=0)
+            assert np.allclose(one.mean[name], other.mean[name], rtol=1e-12, atol=0)
 
 
 # ------------------------------------------------------------------ 23-DOF car, wheel lags

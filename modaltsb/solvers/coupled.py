@@ -151,7 +151,10 @@ class Excitation:
 
 @dataclass
 class StepRecord:
-    """State handed to the output callback at every stored time."""
+    """State handed to the output callback at every stored time.
+
+    The arrays may be the integrator's working state, updated in place after the callback
+    returns (the modal fast path does so): a callback that keeps them must copy them."""
 
     t: float
     u_s: np.ndarray

@@ -270,6 +270,7 @@ def setup(case: Case, cache: MutableMapping | None = None,
     if modal is not None:
         outputs = {k: np.asarray(o @ modal.Phi) if sp.issparse(o) else o
                    for k, o in outputs.items()}
+    outputs["stacked"] = _stack_rows(outputs)
     i_veh, i_axle = np.concatenate(i_veh), np.concatenate(i_axle)
     ax_in = np.array(ax_in)
     v_off = np.cumsum([0] + [b.n_q for b in blocks])
@@ -281,6 +282,26 @@ def setup(case: Case, cache: MutableMapping | None = None,
     return RunSetup(case, S, model, train, dt, n_steps, scheme, outputs,
                     i_veh, i_axle, i_side, i_dir, np.array(ax_veh), ax_in, modulation,
                     v_off, lateral if np.any(lateral >= 0) else None)
+
+
+_DISP_ROWS = ("girder_z", "girder_y", "rail_z_left", "rail_z_right", "rail_y_left",
+              "rail_y_right", "slab_z", "pier_y")
+_ACC_ROWS = ("girder_z", "girder_y")
+
+
+def _stack_rows(outputs: dict) -> tuple:
+    """The output rows on the structure, stacked so that one product per state gives all:
+    (rows on u_s, slices by name, rows on a_s, slices by name)."""
+    def stack(names):
+        names = [n for n in names if n in outputs]
+        mats = [outputs[n] for n in names]
+        if not mats:
+            return None, {}
+        ends = np.cumsum([m.shape[0] for m in mats])
+        sl = {n: slice(e - m.shape[0], e) for n, m, e in zip(names, mats, ends)}
+        A = sp.vstack(mats).tocsr() if sp.issparse(mats[0]) else np.vstack(mats)
+        return A, sl
+    return stack(_DISP_ROWS) + stack(_ACC_ROWS)
 
 
 def standard_outputs(rs: RunSetup, rec: StepRecord) -> dict[str, np.ndarray]:
@@ -302,17 +323,22 @@ def standard_outputs(rs: RunSetup, rec: StepRecord) -> dict[str, np.ndarray]:
     """
     o = rs.outputs
     out: dict[str, np.ndarray] = {}
+    A_u, sl_u, A_a, sl_a = o["stacked"]
+    if A_u is not None:                      # one pass over each structural state
+        U = A_u @ rec.u_s
+        if A_a is not None:
+            Acc = A_a @ rec.a_s
     if "girder_z" in o:
-        out["girder_disp_z"] = o["girder_z"] @ rec.u_s
-        out["girder_disp_y"] = o["girder_y"] @ rec.u_s
-        out["girder_acc_z"] = o["girder_z"] @ rec.a_s
-        out["girder_acc_y"] = o["girder_y"] @ rec.a_s
+        out["girder_disp_z"] = U[sl_u["girder_z"]]
+        out["girder_disp_y"] = U[sl_u["girder_y"]]
+        out["girder_acc_z"] = Acc[sl_a["girder_z"]]
+        out["girder_acc_y"] = Acc[sl_a["girder_y"]]
     if "rail_z_left" in o:
-        out["rail_disp_z"] = np.stack([o[f"rail_z_{s}"] @ rec.u_s for s in SIDES], 1)
-        out["rail_disp_y"] = np.stack([o[f"rail_y_{s}"] @ rec.u_s for s in SIDES], 1)
-        out["slab_disp_z"] = o["slab_z"] @ rec.u_s
+        out["rail_disp_z"] = np.stack([U[sl_u[f"rail_z_{s}"]] for s in SIDES], 1)
+        out["rail_disp_y"] = np.stack([U[sl_u[f"rail_y_{s}"]] for s in SIDES], 1)
+        out["slab_disp_z"] = U[sl_u["slab_z"]]
     if "pier_y" in o:
-        out["pier_disp_y"] = o["pier_y"] @ rec.u_s
+        out["pier_disp_y"] = U[sl_u["pier_y"]]
     n_ax = len(rs.axle_vehicle)
     n_col = rec.F_r.shape[1]
     P = np.zeros((n_ax, 2, n_col), rec.F_r.dtype)

@@ -22,6 +22,14 @@ size n_r × n_m per column and step.
 The result equals that of the general stepper on the same modal model to round-off
 (tests/test_modal_stepper.py).
 
+Memory traffic.  The modal states (n_m × n_col, 63 MB each for the default PEM block) are
+updated in place: the Newmark predictors and correctors by BLAS axpy, the acceleration
+x_s = h + Z (F_r − μ) by a GEMM that accumulates into h, and h takes the buffer of the
+previous acceleration, so no state-sized array is allocated in the loop (a fresh 63 MB
+array costs its page faults every step; the in-place path took the default PEM step from
+0.78 s to 0.70 s, docs/random.md).  The arrays of a StepRecord are therefore valid
+during the record callback only.
+
 Static residual (``reduction.system_residual = "static"``, Newmark schemes only).  The
 truncated modes carry the rail's local flexibility under each wheel, to which the wheel
 forces are most sensitive; their modal sum converges slowly with the cut-off.  With the
@@ -44,6 +52,7 @@ from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.linalg.blas import daxpy, dgemm
 
 from modaltsb.errors import SolverError
 from modaltsb.solvers.coupled import (
@@ -82,6 +91,26 @@ def is_diagonal_modal(model: CoupledModel) -> bool:
     return model.modal is not None and model.n_s > 0 and model.modal.damping == "diagonal"
 
 
+def _blas_ok(*arrays) -> bool:
+    return all(a.dtype == np.float64 and a.flags.c_contiguous for a in arrays)
+
+
+def _axpy(alpha: float, x: np.ndarray, y: np.ndarray) -> None:
+    """y += α x in place, in one pass (BLAS for real C-ordered arrays)."""
+    if _blas_ok(x, y):
+        daxpy(x.reshape(-1), y.reshape(-1), a=alpha)
+    else:
+        y += alpha * x
+
+
+def _gemm_acc(Z: np.ndarray, f: np.ndarray, h: np.ndarray) -> None:
+    """h += Z f in place (no temporary of the size of h for real C-ordered arrays)."""
+    if _blas_ok(f, h) and Z.dtype == np.float64:
+        dgemm(1.0, f.T, Z.T, beta=1.0, c=h.T, overwrite_c=1)     # hᵀ += fᵀ Zᵀ
+    else:
+        h += Z @ f
+
+
 def _diag(A) -> np.ndarray:
     return np.asarray(A.diagonal() if sp.issparse(A) else np.diag(A), dtype=float)
 
@@ -102,12 +131,13 @@ class _Rows:
     def B(self) -> np.ndarray:
         return self.Bh[:self.n_r]
 
-    def kinematics(self, u, v, a):
-        """(B u, B′ u, B″ u, B v, B′ v, B a) of modal states (3 products)."""
+    def kinematics(self, u, v, a=None):
+        """(B u, B′ u, B″ u, B v, B′ v, B a) of modal states (3 products; B a = 0 when ``a``
+        is None, for the callers that weight it by α_m = 0)."""
         n = self.n_r
         Pu = self.Bh @ u
         Pv = self.Bh[:2 * n] @ v
-        Pa = self.B @ a
+        Pa = 0.0 if a is None else self.B @ a
         return Pu[:n], Pu[n:2 * n], Pu[2 * n:], Pv[:n], Pv[n:], Pa
 
 
@@ -172,15 +202,16 @@ def _vehicle_side(model, gam, irr, kin, wa, a_v, uw_v, vw_v, re_corr=None):
     return _vehicle_terms(model, gam, ra, rv, re, ru, wa, 1.0, 1.0, a_v, vw_v, uw_v)
 
 
-def _solve(model, rows: _Rows, s, ops, gam, irr, wa, u, v, a, u_v, v_v, a_v, diag_terms,
-           res=None):
+def _solve(model, rows: _Rows, s, ops, gam, irr, wa, u, v, a, u_v, v_v, a_v, h, res=None):
     """x_s, x_v, B̂ x_s, the kinematics and F_r − μ of (c_m M + c_c C + c_k K) x = g, S = diag(s).
 
-    ``diag_terms`` is the structure's own part of g_s (−α_m a − c̃ v − ω² u, weighted).
+    ``h`` = S⁻¹ times the structure's own part of g_s (−α_m a − c̃ v − ω² u, weighted); it
+    is overwritten by x_s.  B a enters the inputs weighted by ``wa`` only (not formed when
+    ``wa`` = 0).
     ``res`` = (y_p, ẏ_p, H, c_k, c_e) adds the static residual: its predicted displacement
     and velocity to the rail kinematics, c_e to the elastic rail velocity and, when H is
     given, ÿ = (H (F_r − μ) − y_p)/c_k to the unknowns (module docstring)."""
-    kin = rows.kinematics(u, v, a)
+    kin = rows.kinematics(u, v, a if wa else None)
     re_corr = None
     if res is not None:
         y_p, yd_p = res[0], res[1]
@@ -189,7 +220,6 @@ def _solve(model, rows: _Rows, s, ops, gam, irr, wa, u, v, a, u_v, v_v, a_v, dia
     F_r, g_v = _vehicle_side(model, gam, irr, kin, wa, a_v, u_v, v_v, re_corr)
     Z = rows.B.T / s[:, None]
     G = rows.Bh @ Z
-    h = diag_terms / s[:, None]
     p0 = rows.Bh @ h + G @ F_r
     if res is not None and res[2] is not None:
         H, ck = res[2], res[3]
@@ -197,8 +227,9 @@ def _solve(model, rows: _Rows, s, ops, gam, irr, wa, u, v, a, u_v, v_v, a_v, dia
         G[:n] += H / ck
         p0[:n] += (H @ F_r - res[0]) / ck
     mu, x_v = _contact_solve(model, ops, G, p0, g_v)
-    x_s = h + Z @ (F_r - mu)
-    return x_s, x_v, p0 - G @ mu, kin, F_r - mu
+    f = F_r - mu
+    _gemm_acc(Z, f, h)
+    return h, x_v, p0 - G @ mu, kin, f
 
 
 def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_steps: int,
@@ -275,26 +306,39 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
         re_y = -model.speed * (H1 @ F0)
         yd = -re_y
     ops_m = _small_ops(model, 1.0, 0.0, 0.0)
-    v_s, v_v = zs, zv.copy()
+    v_s, v_v = np.zeros_like(zs), zv.copy()
     res = None if stat is None else (y, yd, None, 1.0, re_y)
     a_s, a_v, p, kin, _ = _solve(model, rows, m, ops_m, gam, irr0, 0.0, u_s, v_s, zs, u_v,
-                                 v_v, zv, -lam[:, None] * u_s, res)
+                                 v_v, zv, -(lam / m)[:, None] * u_s, res)
     F_prev = F0
     _emit_from(model, record, 0.0, rows, gam, irr0, u_s, v_s, a_s, u_v, v_v, a_v, y, yd, ydd,
                re_y)
     ops = _small_ops(model, cm, cc, ck)
     s = cm * m + cc * c + ck * lam
     bdt2, gdt = beta * dt * dt, gamma_n * dt
+    c_u, c_v, c_a = (-(lam / s))[:, None], (-(c / s))[:, None], (-(am * m / s))[:, None]
+    # the modal states are updated in place: a scratch array and the buffer of the next
+    # acceleration (swapped with a_s every step), so that no state-sized array is allocated
+    work, h = np.empty_like(u_s), np.empty_like(u_s)
     for n in range(1, n_steps + 1):
         t1 = n * dt
         rows = _Rows(model, t1 - af * dt, Phi)
         irr = _step_irregularity(model, excitation, t1, dt, af)
-        up_s, vp_s, uw_s, vw_s = _predict(u_s, v_s, a_s, dt, scheme)
+        if af:
+            up_s, vp_s, uw_s, vw_s = _predict(u_s, v_s, a_s, dt, scheme)
+        else:       # Newmark: the predictors in place of u_s, v_s (the records are made)
+            _axpy(dt, v_s, u_s)
+            _axpy(dt * dt * (0.5 - beta), a_s, u_s)
+            _axpy(dt * (1 - gamma_n), a_s, v_s)
+            up_s = uw_s = u_s
+            vp_s = vw_s = v_s
         up_v, vp_v, uw_v, vw_v = _predict(u_v, v_v, a_v, dt, scheme)
-        own = (am * m)[:, None] * a_s
-        own += c[:, None] * vw_s
-        own += lam[:, None] * uw_s
-        own *= -1.0
+        if h.dtype != uw_s.dtype:
+            h = np.empty_like(uw_s)
+        np.multiply(uw_s, c_u, out=h)              # S⁻¹ (−α_m M a − C̃ v_w − Λ u_w)
+        h += np.multiply(vw_s, c_v, out=work)
+        if am:
+            h += np.multiply(a_s, c_a, out=work)
         res = None
         if stat is not None:
             y_p = y + dt * yd + dt * dt * (0.5 - beta) * ydd
@@ -302,8 +346,7 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
             H, H1 = stat.residual(rows)
             res = (y_p, yd_p, H, ck, -model.speed * (H1 @ F_prev))
         x_s, x_v, p, kin, F1 = _solve(model, rows, s, ops, gam, irr, am, uw_s, vw_s, a_s,
-                                      uw_v, vw_v, a_v, own, res)
-        del own
+                                      uw_v, vw_v, a_v, h, res)
         if stat is not None:
             F_prev = F1
             y = H @ F1
@@ -312,11 +355,13 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
             yd = yd_p + gdt * ydd
             if n % 200 == 0:
                 stat.forget(model.positions(t1).min() - 2.0)
-        up_s += bdt2 * x_s
-        vp_s += gdt * x_s
+        _axpy(bdt2, x_s, up_s)
+        _axpy(gdt, x_s, vp_s)
+        h = a_s                     # the old acceleration's buffer takes the next h
         u_s, v_s, a_s = up_s, vp_s, x_s
         u_v, v_v, a_v = up_v + bdt2 * x_v, vp_v + gdt * x_v, x_v
-        if not (np.all(np.isfinite(x_s)) and np.all(np.isfinite(x_v))):
+        # one pass over x_s: its sum is finite unless an entry is not (or it overflows)
+        if not (np.isfinite(np.sum(x_s)) and np.all(np.isfinite(x_v))):
             raise SolverError(f"non-finite state at step {n}, t = {t1:.5f} s (the leading "
                               f"input at x = {model.positions(t1).max():.3f} m)")
         if progress is not None:

@@ -31,10 +31,10 @@ from modaltsb.interaction.irregularity import sample_profiles
 from modaltsb.results import global_attrs
 from modaltsb.solvers.coupled import Excitation, StepRecord, integrate
 from modaltsb.solvers.deterministic import standard_outputs
+from modaltsb.solvers.parallel import map_blocks, columns_for_workers
 from modaltsb.solvers.random_common import (
     RandomSetup,
     add_statistics,
-    block_progress,
     check_random_limits,
     columns_per_block,
     grid_coords,
@@ -154,13 +154,12 @@ class _Sums:
 
 
 class _BlockRecorder:
-    """Record callback of one block: Σ f, Σ f², running max of |mean + f|."""
+    """Record callback of one block (column 0 the mean, then the samples): the mean,
+    Σ f, Σ f² and the running max of |mean + f|."""
 
-    def __init__(self, rsr: RandomSetup, sums: _Sums, mean_hist: dict, n_samples: int,
-                 with_mean: bool, outputs: Callable):
-        self.rsr, self.sums, self.mean_hist = rsr, sums, mean_hist
-        self.off = 1 if with_mean else 0
-        self.with_mean, self.N, self.outputs = with_mean, n_samples, outputs
+    def __init__(self, rsr: RandomSetup, sums: _Sums, n_samples: int, outputs: Callable):
+        self.rsr, self.sums = rsr, sums
+        self.N, self.outputs = n_samples, outputs
         self.P_bar = static_wheel_loads(rsr.run)[:, :, None]
         self.n = 0
 
@@ -180,19 +179,16 @@ class _BlockRecorder:
         self.n += 1
         s = self.sums
         out = self.outputs(self.rsr.run, rec)
-        if self.with_mean:
-            s.t[n] = rec.t
-            for name, val in out.items():
-                s.mean.setdefault(name, np.zeros(val.shape[:-1] + (s.n_t,)))[..., n] = \
-                    val[..., 0]
-            means = {name: s.mean[name][..., n] for name in out}
-        else:
-            means = {name: self.mean_hist[name][..., n] for name in out}
+        s.t[n] = rec.t
+        for name, val in out.items():
+            s.mean.setdefault(name, np.zeros(val.shape[:-1] + (s.n_t,)))[..., n] = \
+                val[..., 0]
+        means = {name: s.mean[name][..., n] for name in out}
         if self.N == 0:
             return
         ys = {}
         for name, val in out.items():
-            f = val[..., self.off:]
+            f = val[..., 1:]
             y = means[name][..., None] + f
             self._add(name, n, f, y)
             ys[name] = y
@@ -242,44 +238,51 @@ def sample_moments(rsr: RandomSetup, n_samples: int, errors: str = "raise",
     """
     run = rsr.run
     n_t = run.n_steps + 1
-    B = max(2, int(block_columns or columns_per_block(run)))
-    total = _Sums(n_t)
-    failed = np.zeros(n_samples, dtype=bool)
-    messages: dict[int, str] = {}
+    workers = run.case.analysis.workers
+    # every block carries the mean column (its sums are about its own mean) and B samples
+    B = max(1, int(block_columns or columns_per_block(run)) - 1)
+    B = columns_for_workers(n_samples, B, workers)
+    idx = list(range(n_samples))
+    blocks = [idx[s:s + B] for s in range(0, n_samples, B)] or [[]]
 
-    def run_block(samples: list, with_mean: bool, prog=None) -> None:
+    def run_block(samples: list, first: bool, prog=None):
+        """([(sums, samples, first)], {sample: message}) of one block; a failing block is
+        split in halves until the failing samples are isolated (``errors = "ignore"``)."""
         local = _Sums(n_t)
-        gamma = np.zeros(len(samples) + (1 if with_mean else 0))
-        if with_mean:
-            gamma[0] = 1.0
-        rec = _BlockRecorder(rsr, local, total.mean, len(samples), with_mean, outputs)
+        gamma = np.zeros(len(samples) + 1)
+        gamma[0] = 1.0
+        rec = _BlockRecorder(rsr, local, len(samples), outputs)
         try:
-            integrate(run.model, Excitation(gamma, _sample_irregularity(rsr, samples,
-                                                                        with_mean)),
+            integrate(run.model, Excitation(gamma, _sample_irregularity(rsr, samples, True)),
                       run.dt, run.n_steps, run.scheme, rec, progress=prog)
         except SolverError as exc:
-            if with_mean and not samples:
+            if not samples:
                 raise SolverError(f"the mean column (train weight) failed: {exc}") from None
             if errors == "raise":
                 raise
-            if with_mean:
-                run_block([], True)
-                run_block(samples, False)
-            elif len(samples) > 1:
-                half = len(samples) // 2
-                run_block(samples[:half], False)
-                run_block(samples[half:], False)
-            else:
-                failed[samples[0]] = True
-                messages[int(samples[0])] = str(exc)
-            return
-        total.merge(local, samples, n_samples, with_mean)
+            parts, fails = [], {}
+            if first:                    # the mean alone (raises if it is what fails)
+                parts, fails = run_block([], True)
+            if len(samples) == 1:
+                return parts, {**fails, int(samples[0]): str(exc)}
+            half = len(samples) // 2
+            for sub in (samples[:half], samples[half:]):
+                p, f = run_block(sub, False)
+                parts, fails = parts + p, {**fails, **f}
+            return parts, fails
+        return [(local, samples, first)], {}
 
-    idx = list(range(n_samples))
-    blocks = [idx[:B - 1]] + [idx[s:s + B] for s in range(B - 1, n_samples, B)]
-    blocks = [b for i, b in enumerate(blocks) if i == 0 or b]
-    for i, block in enumerate(blocks):
-        run_block(block, i == 0, block_progress(progress, i, len(blocks), run.n_steps))
+    total = _Sums(n_t)
+    failed = np.zeros(n_samples, dtype=bool)
+    messages: dict[int, str] = {}
+    results = map_blocks(lambda i, step: run_block(blocks[i], i == 0, step), len(blocks),
+                         run.n_steps, workers, progress)
+    for parts, fails in results:
+        for local, samples, first in parts:
+            total.merge(local, samples, n_samples, first)
+        for j, msg in fails.items():
+            failed[j] = True
+            messages[j] = msg
     if failed.all():
         raise SolverError(f"every Monte Carlo sample failed; the first: {messages[0]}")
     return SampleMoments(total.t, total.mean, total.s1, total.s2, total.smax, failed,

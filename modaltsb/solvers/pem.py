@@ -34,12 +34,12 @@ from modaltsb.interaction.irregularity import pseudo_excitation
 from modaltsb.results import global_attrs
 from modaltsb.solvers.coupled import Excitation, StepRecord, integrate
 from modaltsb.solvers.deterministic import RESPONSE_ATTRS, standard_outputs
+from modaltsb.solvers.parallel import map_blocks, columns_for_workers
 from modaltsb.solvers.random_common import (
     DERIVED,
     RandomSetup,
     add_statistics,
     available_outputs,
-    block_progress,
     check_psd_names,
     check_random_limits,
     columns_per_block,
@@ -139,6 +139,20 @@ class _Totals:
             if name in self.psd_names:
                 self.psd[name] = np.zeros(dims + (self.K, self.n_psd))
 
+    def add(self, other: "_Totals", mean_too: bool) -> None:
+        """Add the sums of another block (and take its mean and times)."""
+        for name in other.var:
+            self.ensure(name, other.var[name].shape[:-1])
+            self.var[name] += other.var[name]
+            self.var_dot[name] += other.var_dot[name]
+            self.cross[name] += other.cross[name]
+            if name in other.psd:
+                self.psd[name] += other.psd[name]
+            if mean_too:
+                self.mean[name] = other.mean[name]
+        if mean_too:
+            self.t = other.t
+
 
 class _BlockRecorder:
     """Record callback of one block: reduces the pseudo responses on the fly."""
@@ -216,9 +230,11 @@ def pseudo_moments(rsr: RandomSetup, outputs: Callable = standard_outputs,
     psd_every : int
         Keep the PSD every n-th step.
     block_columns : int, optional
-        Columns per integration (default from ``analysis.block_memory_mb``).
+        Columns per integration (default from ``analysis.block_memory_mb``, and at most a
+        share of ``analysis.workers``).
     progress : callable, optional
-        ``progress(step, total)`` after every step of every block (total = blocks × steps).
+        ``progress(step, total)`` after every step of every block (total = blocks × steps;
+        every ``poll`` with worker processes).
 
     Returns
     -------
@@ -228,22 +244,29 @@ def pseudo_moments(rsr: RandomSetup, outputs: Callable = standard_outputs,
     C, K = rsr.S.shape
     live = [c for c in range(C) if np.any(rsr.T[:, c] != 0.0)]
     cols = np.array([(c, k) for c in live for k in range(K)], dtype=int).reshape(-1, 2)
+    workers = run.case.analysis.workers
+    # B pseudo (complex) columns per block: 2 B real columns (+ the mean in block 0)
     B = block_columns or columns_per_block(run)
-    B = max(2, int(B))
+    B = columns_for_workers(len(cols), max(1, int(B)), workers)
     n_t = run.n_steps + 1
-    tot = _Totals(n_t, K, set(psd), int(psd_every))
-    # block 0 carries the mean column and B − 1 pseudo columns
-    blocks = [cols[:B - 1]] + [cols[s:s + B] for s in range(B - 1, len(cols), B)]
-    for i, block in enumerate(blocks):
-        with_mean = i == 0
+    blocks = [cols[s:s + B] for s in range(0, len(cols), B)] or [cols]
+
+    def one_block(i: int, step) -> _Totals:
+        block, with_mean = blocks[i], i == 0
+        part = _Totals(n_t, K, set(psd), int(psd_every))
         gamma = np.zeros(2 * len(block) + (1 if with_mean else 0))
         if with_mean:
             gamma[0] = 1.0
-        rec = _BlockRecorder(rsr, tot, block, with_mean, outputs)
+        rec = _BlockRecorder(rsr, part, block, with_mean, outputs)
         integrate(run.model, Excitation(gamma, _pseudo_irregularity(rsr, block, with_mean)),
-                  run.dt, run.n_steps, run.scheme, rec,
-                  progress=block_progress(progress, i, len(blocks), run.n_steps))
+                  run.dt, run.n_steps, run.scheme, rec, progress=step)
         rec.finish()
+        return part
+
+    tot = _Totals(n_t, K, set(psd), int(psd_every))
+    for i, part in enumerate(map_blocks(one_block, len(blocks), run.n_steps, workers,
+                                        progress)):
+        tot.add(part, i == 0)
     psd_time = tot.t[::tot.psd_every]
     psd_out = {name: np.moveaxis(a, -2, 0) for name, a in tot.psd.items()}
     return PseudoMoments(tot.t, tot.mean, tot.var, tot.var_dot, tot.cross, psd_out, psd_time,

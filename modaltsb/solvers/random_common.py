@@ -314,26 +314,6 @@ def columns_per_block(run: RunSetup, budget: int | None = None) -> int:
     return max(8, int(budget // (16 * _ARRAYS_PER_COLUMN * max(n, 1))))
 
 
-def block_progress(progress, i: int, n_blocks: int, n_steps: int):
-    """The progress callback of block i, counting the steps of all blocks together.
-
-    Parameters
-    ----------
-    progress : callable or None
-        ``progress(step, total)`` of the whole run.
-    i, n_blocks, n_steps : int
-        Block index, number of blocks, steps per block.
-
-    Returns
-    -------
-    callable or None
-        ``(step, n_steps) -> None`` for :func:`~modaltsb.solvers.coupled.integrate`.
-    """
-    if progress is None:
-        return None
-    return lambda n, _: progress(i * n_steps + n, n_blocks * n_steps)
-
-
 def static_wheel_loads(run: RunSetup) -> np.ndarray:
     """Static wheel loads P̄ of the train.
 

@@ -1,0 +1,132 @@
+"""Blocks of columns integrated one after another, or at the same time in worker processes.
+
+PEM and Monte Carlo split their columns into blocks whose sums over the columns add up
+(``docs/random.md``), so the blocks are independent: :func:`map_blocks` runs
+``fn(i, step)`` for every block i, in this process (``analysis.workers = 1``) or in a pool
+of forked worker processes (``analysis.workers > 1``).  A forked worker inherits the run's
+setup (the coupled model, the system modes, the factorisations) without pickling it; only
+the block index goes to the worker and only the block's sums come back.  The steps done by
+all workers are counted in shared memory so that ``progress`` sees the whole run.
+
+Each worker uses the BLAS threads its environment gives (``OPENBLAS_NUM_THREADS``): with
+several workers set it to 1, or the threads of the workers compete for the cores.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from typing import Callable
+
+from modaltsb.errors import CaseError
+
+__all__ = ["map_blocks", "columns_for_workers"]
+
+# (fn, counter) of the block task, set by the initializer in each worker process only
+_WORKER: tuple | None = None
+
+
+def columns_for_workers(n_columns: int, per_block: int, workers: int) -> int:
+    """Columns per block so that there are at least ``workers`` blocks.
+
+    Parameters
+    ----------
+    n_columns : int
+        Columns to integrate.
+    per_block : int
+        Columns per block that fit the memory budget.
+    workers : int
+        Worker processes.
+
+    Returns
+    -------
+    int
+        Columns per block: ``per_block``, or fewer so that every worker has a block.
+    """
+    if workers <= 1:
+        return per_block
+    return max(1, min(per_block, -(-n_columns // workers)))
+
+
+def _init(fn, counter) -> None:
+    global _WORKER
+    _WORKER = (fn, counter)
+
+
+def _count(counter):
+    def step(n, n_steps):
+        with counter.get_lock():
+            counter.value += 1
+    return step
+
+
+def _task(i: int):
+    fn, counter = _WORKER
+    return fn(i, _count(counter))
+
+
+def map_blocks(fn: Callable, n_blocks: int, n_steps: int, workers: int = 1,
+               progress: Callable[[int, int], None] | None = None,
+               poll_s: float = 0.5) -> list:
+    """``[fn(i, step) for i in range(n_blocks)]``, in this process or in worker processes.
+
+    Parameters
+    ----------
+    fn : callable
+        ``fn(i, step) -> result`` integrates block i; ``step(n, n_steps)`` is its progress
+        callback (for :func:`~modaltsb.solvers.coupled.integrate`).  With workers the
+        result is pickled back to this process.
+    n_blocks : int
+        Number of blocks.
+    n_steps : int
+        Time steps of one block (for the progress total).
+    workers : int
+        Worker processes (1: all blocks here, in order).
+    progress : callable, optional
+        ``progress(done, total)`` with the steps of all blocks together.
+    poll_s : float
+        Seconds between progress reports while workers run.
+
+    Returns
+    -------
+    list
+        The results in block order.
+
+    Raises
+    ------
+    CaseError
+        ``workers > 1`` where the fork start method is not available.
+    Exception
+        The first exception raised by a block (the remaining blocks are cancelled).
+    """
+    total = n_blocks * n_steps
+    if workers <= 1 or n_blocks <= 1:
+        out = []
+        for i in range(n_blocks):
+            step = None
+            if progress is not None:
+                step = (lambda n, _, base=i * n_steps: progress(base + n, total))
+            out.append(fn(i, step))
+        return out
+    if "fork" not in mp.get_all_start_methods():
+        raise CaseError(f"analysis.workers = {workers}: worker processes need the fork start "
+                        "method, which this platform lacks; use analysis.workers = 1")
+    ctx = mp.get_context("fork")
+    counter = ctx.Value("q", 0)
+    with ProcessPoolExecutor(max_workers=min(workers, n_blocks), mp_context=ctx,
+                             initializer=_init, initargs=(fn, counter)) as pool:
+        futures = [pool.submit(_task, i) for i in range(n_blocks)]
+        pending = set(futures)
+        try:
+            while pending:
+                done, pending = wait(pending, timeout=poll_s, return_when=FIRST_EXCEPTION)
+                if progress is not None:
+                    progress(min(counter.value, total), total)
+                for f in done:
+                    if f.exception() is not None:
+                        raise f.exception()
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
+        return [f.result() for f in futures]

@@ -1,0 +1,47 @@
+"""Blocks in worker processes: results in order, errors raised in the caller, progress."""
+
+import os
+
+import numpy as np
+import pytest
+
+from modaltsb.errors import SolverError
+from modaltsb.solvers.parallel import map_blocks, columns_for_workers
+
+
+def _square_block(i, step):
+    for n in range(1, 6):
+        if step is not None:
+            step(n, 5)
+    return i * i, os.getpid()
+
+
+def test_results_in_block_order_from_other_processes():
+    seen = []
+    out = map_blocks(_square_block, 5, 5, workers=2,
+                     progress=lambda n, total: seen.append((n, total)))
+    assert [r[0] for r in out] == [0, 1, 4, 9, 16]
+    assert os.getpid() not in {r[1] for r in out}
+    assert seen[-1] == (25, 25) and all(t == 25 for _, t in seen)
+    here = map_blocks(_square_block, 5, 5, workers=1)
+    assert [r[0] for r in here] == [0, 1, 4, 9, 16] and {r[1] for r in here} == {os.getpid()}
+
+
+def test_a_failing_block_raises_its_error_in_the_caller():
+    data = np.arange(4.0)             # inherited by the forked workers, not pickled
+
+    def fn(i, step):
+        if i == 2:
+            raise SolverError(f"non-finite state in block {i} ({data[i]})")
+        return data[i]
+
+    with pytest.raises(SolverError, match=r"block 2 \(2.0\)"):
+        map_blocks(fn, 4, 1, workers=2)
+
+
+def test_every_worker_gets_a_block():
+    assert columns_for_workers(800, 1000, 1) == 1000
+    assert columns_for_workers(800, 1000, 2) == 400
+    assert columns_for_workers(801, 1000, 2) == 401
+    assert columns_for_workers(800, 300, 2) == 300
+    assert columns_for_workers(3, 300, 8) == 1

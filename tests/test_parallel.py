@@ -1,6 +1,7 @@
 """Blocks in worker processes: results in order, errors raised in the caller, progress."""
 
 import os
+import time
 
 import numpy as np
 import pytest
@@ -37,6 +38,18 @@ def test_a_failing_block_raises_its_error_in_the_caller():
 
     with pytest.raises(SolverError, match=r"block 2 \(2.0\)"):
         map_blocks(fn, 4, 1, workers=2)
+
+
+def test_a_failing_block_does_not_wait_for_the_others():
+    def fn(i, step):
+        if i == 0:
+            time.sleep(120.0)
+        raise SolverError("block 1 failed")
+
+    t0 = time.perf_counter()
+    with pytest.raises(SolverError, match="block 1 failed"):
+        map_blocks(fn, 2, 1, workers=2, poll_s=0.1)
+    assert time.perf_counter() - t0 < 60.0
 
 
 def test_every_worker_gets_a_block():

@@ -97,7 +97,7 @@ def map_blocks(fn: Callable, n_blocks: int, n_steps: int, workers: int = 1,
     CaseError
         ``workers > 1`` where the fork start method is not available.
     Exception
-        The first exception raised by a block (the remaining blocks are cancelled).
+        The first exception raised by a block (the other blocks are cancelled or stopped).
     """
     total = n_blocks * n_steps
     if workers <= 1 or n_blocks <= 1:
@@ -126,7 +126,11 @@ def map_blocks(fn: Callable, n_blocks: int, n_steps: int, workers: int = 1,
                     if f.exception() is not None:
                         raise f.exception()
         except BaseException:
+            # stop at once: cancel the queued blocks and end the running ones (the pool
+            # would otherwise wait for them, up to a whole crossing each)
             for f in futures:
                 f.cancel()
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()
             raise
         return [f.result() for f in futures]

@@ -16,8 +16,8 @@ the columns
 μ from the same n_r × n_r contact system as the general elimination.  The rail kinematics
 that the residual needs come from B̂ u_w, [B; B′] v_w and B a (three products), and, for
 Newmark (α_f = 0), the kinematics recorded after the step follow from these and B̂ x_s
-without further products.  Everything is BLAS-3 over the columns: about ten products of
-size n_r × n_m per column and step.
+without further products.  Everything is BLAS-3 over the columns: nine products of size
+n_r × n_m per column and step (ten with α_m ≠ 0, where B a enters the inputs).
 
 The result equals that of the general stepper on the same modal model to round-off
 (tests/test_modal_stepper.py).

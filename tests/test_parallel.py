@@ -58,3 +58,15 @@ def test_every_worker_gets_a_block():
     assert columns_for_workers(801, 1000, 2) == 401
     assert columns_for_workers(800, 300, 2) == 300
     assert columns_for_workers(3, 300, 8) == 1
+
+
+def test_workers_refused_without_fork_before_any_work(monkeypatch):
+    import modaltsb
+    from modaltsb.errors import CaseError
+    from modaltsb.solvers import parallel
+
+    monkeypatch.setattr(parallel.mp, "get_all_start_methods", lambda: ["spawn"])
+    case = modaltsb.load_case(overrides={"analysis.method": "pem", "analysis.workers": 2})
+    with pytest.raises(CaseError, match=r"analysis.workers = 2: .*fork"):
+        modaltsb.run(case)            # the default bridge: refused before the setup
+    parallel.check_workers(1)         # one process needs no fork

@@ -31,7 +31,7 @@ from modaltsb.interaction.irregularity import sample_profiles
 from modaltsb.results import global_attrs
 from modaltsb.solvers.coupled import Excitation, StepRecord, integrate
 from modaltsb.solvers.deterministic import standard_outputs
-from modaltsb.solvers.parallel import map_blocks, columns_for_workers
+from modaltsb.solvers.parallel import check_workers, columns_for_workers, map_blocks
 from modaltsb.solvers.random_common import (
     RandomSetup,
     add_statistics,
@@ -332,6 +332,7 @@ def run_monte_carlo(case: Case, cache: MutableMapping | None = None,
     if a.n_samples < 2:
         raise CaseError(f"analysis.n_samples = {a.n_samples}: Monte Carlo needs at least 2 "
                         "samples for a standard deviation")
+    check_workers(a.workers)
     rsr = random_setup(case, cache)
     run = rsr.run
     sm = sample_moments(rsr, a.n_samples, a.errors, progress=progress)

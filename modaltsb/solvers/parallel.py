@@ -20,7 +20,7 @@ from typing import Callable
 
 from modaltsb.errors import CaseError
 
-__all__ = ["map_blocks", "columns_for_workers"]
+__all__ = ["check_workers", "columns_for_workers", "map_blocks"]
 
 # (fn, counter) of the block task, set by the initializer in each worker process only
 _WORKER: tuple | None = None
@@ -46,6 +46,24 @@ def columns_for_workers(n_columns: int, per_block: int, workers: int) -> int:
     if workers <= 1:
         return per_block
     return max(1, min(per_block, -(-n_columns // workers)))
+
+
+def check_workers(workers: int) -> None:
+    """Refuse ``analysis.workers > 1`` where worker processes cannot be forked.
+
+    Parameters
+    ----------
+    workers : int
+        ``analysis.workers``.
+
+    Raises
+    ------
+    CaseError
+        ``workers > 1`` without the fork start method (Windows).
+    """
+    if workers > 1 and "fork" not in mp.get_all_start_methods():
+        raise CaseError(f"analysis.workers = {workers}: worker processes need the fork start "
+                        "method, which this platform lacks; use analysis.workers = 1")
 
 
 def _init(fn, counter) -> None:
@@ -108,9 +126,7 @@ def map_blocks(fn: Callable, n_blocks: int, n_steps: int, workers: int = 1,
                 step = (lambda n, _, base=i * n_steps: progress(base + n, total))
             out.append(fn(i, step))
         return out
-    if "fork" not in mp.get_all_start_methods():
-        raise CaseError(f"analysis.workers = {workers}: worker processes need the fork start "
-                        "method, which this platform lacks; use analysis.workers = 1")
+    check_workers(workers)
     ctx = mp.get_context("fork")
     counter = ctx.Value("q", 0)
     with ProcessPoolExecutor(max_workers=min(workers, n_blocks), mp_context=ctx,

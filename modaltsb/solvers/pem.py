@@ -34,7 +34,7 @@ from modaltsb.interaction.irregularity import pseudo_excitation
 from modaltsb.results import global_attrs
 from modaltsb.solvers.coupled import Excitation, StepRecord, integrate
 from modaltsb.solvers.deterministic import RESPONSE_ATTRS, standard_outputs
-from modaltsb.solvers.parallel import map_blocks, columns_for_workers
+from modaltsb.solvers.parallel import check_workers, columns_for_workers, map_blocks
 from modaltsb.solvers.random_common import (
     DERIVED,
     RandomSetup,
@@ -320,6 +320,7 @@ def run_pem(case: Case, cache: MutableMapping | None = None,
         When the mean P − 3σ_P ≤ 0 (contact loss) or |mean| + 3σ of the lateral wheel-to-rail
         offset exceeds the flange clearance.
     """
+    check_workers(case.analysis.workers)
     rsr = random_setup(case, cache)
     run = rsr.run
     available = available_outputs(run)

@@ -7,7 +7,10 @@ Usage::
 Both files are ``modaltsb run`` outputs of the same case (``analysis.method = "pem"`` and
 ``"monte_carlo"``).  For every ``<name>_std`` in both it prints the maximum over elements
 and time of σ for each method, their ratio, and the median over elements and t > t_min of
-the pointwise ratio σ_MCM/σ_PEM.  It also compares the window-averaged variances
+the pointwise ratio σ_MCM/σ_PEM.  The maximum over time of a sample σ is biased upwards
+(it picks the largest of many estimates, each with a relative scatter of about
+1/√(2(N − 1))), so it also prints the ratio of the maxima of the RMS σ over windows of
+``--smooth`` seconds, whose scatter is smaller.  It also compares the window-averaged variances
 (``--windows`` equal windows over t > t_min): the ratio of the Monte Carlo variance to the
 PEM variance averaged over a window of m steps has a standard deviation of about
 √(2/(N − 1)) (less for m steps that are not fully correlated); the printed band is the
@@ -28,9 +31,20 @@ from scipy.stats import norm
 NONLINEAR = ("derailment_coefficient", "offload_factor")
 
 
-def compare(pem: xr.Dataset, mc: xr.Dataset, t_min: float, n_windows: int) -> list[dict]:
+def _window_rms_max(std: xr.DataArray, dt: float, smooth: float) -> float:
+    """Max over elements and windows of √(mean σ² over a window of ``smooth`` s)."""
+    s2 = np.square(std.values)
+    n = max(1, int(round(smooth / dt)))
+    m = s2.shape[-1] // n
+    w = s2[..., :m * n].reshape(s2.shape[:-1] + (m, n)).mean(-1)
+    return float(np.sqrt(np.nanmax(w)))
+
+
+def compare(pem: xr.Dataset, mc: xr.Dataset, t_min: float, n_windows: int,
+            smooth: float = 0.1) -> list[dict]:
     """Rows of the comparison table (see the module docstring)."""
     N = int(mc.attrs["n_samples"]) - int(mc.attrs.get("n_failed", 0))
+    dt = float(np.diff(pem.time.values[:2])[0])
     names = [v[:-4] for v in pem.data_vars if v.endswith("_std") and v in mc.data_vars]
     rows = []
     for name in names:
@@ -50,6 +64,7 @@ def compare(pem: xr.Dataset, mc: xr.Dataset, t_min: float, n_windows: int) -> li
         rows.append({
             "name": name, "units": sp.attrs.get("units", ""),
             "pem_max": float(np.nanmax(sp.values)), "mc_max": float(np.nanmax(sm.values)),
+            "smooth_ratio": (_window_rms_max(sm, dt, smooth) / _window_rms_max(sp, dt, smooth)),
             "median_ratio": float(np.median(b[ok] / a[ok])) if ok.any() else np.nan,
             "window_ratio_min": float(win.min()) if win.size else np.nan,
             "window_ratio_max": float(win.max()) if win.size else np.nan,
@@ -63,24 +78,28 @@ def main(argv=None) -> None:
     ap.add_argument("mc")
     ap.add_argument("--t-min", type=float, default=1.0, help="leave out t ≤ this [s]")
     ap.add_argument("--windows", type=int, default=20, help="time windows")
+    ap.add_argument("--smooth", type=float, default=0.1,
+                    help="window of the RMS σ whose maxima are compared [s]")
     args = ap.parse_args(argv)
     pem, mc = xr.open_dataset(args.pem), xr.open_dataset(args.mc)
-    rows = compare(pem, mc, args.t_min, args.windows)
+    rows = compare(pem, mc, args.t_min, args.windows, args.smooth)
     N = rows[0]["N"]
     n_tests = sum(r["n_windows"] for r in rows if not r["nonlinear"])
     z = norm.isf(0.01 / (2 * max(n_tests, 1)))
     band = z * np.sqrt(2.0 / (N - 1))
     print(f"N = {N}; simultaneous band on window variance ratios: 1 ± {band:.3f} "
           f"(z = {z:.2f}, {n_tests} ratios)")
-    print("| response | unit | max σ PEM | max σ MCM | MCM/PEM (max) | median MCM/PEM | "
+    print("| response | unit | max σ PEM | max σ MCM | MCM/PEM (max) | "
+          f"MCM/PEM (max of {args.smooth:g} s RMS) | median MCM/PEM | "
           "window var ratio min … max | in band |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         inside = (abs(r["window_ratio_min"] - 1) <= band and
                   abs(r["window_ratio_max"] - 1) <= band)
         flag = "(not comparable)" if r["nonlinear"] else ("yes" if inside else "NO")
         print(f"| {r['name']} | {r['units']} | {r['pem_max']:.4g} | {r['mc_max']:.4g} | "
-              f"{r['mc_max'] / r['pem_max']:.3f} | {r['median_ratio']:.3f} | "
+              f"{r['mc_max'] / r['pem_max']:.3f} | {r['smooth_ratio']:.3f} | "
+              f"{r['median_ratio']:.3f} | "
               f"{r['window_ratio_min']:.3f} … {r['window_ratio_max']:.3f} | {flag} |")
 
 

@@ -246,7 +246,7 @@ class Analysis:
                                  "fewer passes over the crossing)", "MB", gt=0)
     workers: int = key("PEM and Monte Carlo: worker processes that integrate blocks of "
                        "columns at the same time (1: all blocks in this process; > 1 needs "
-                       "the fork start method: Linux, macOS)", "1", ge=1)
+                       "the fork start method: Linux; set OPENBLAS_NUM_THREADS=1)", "1", ge=1)
     speed_kmh: float = key("train speed", "km h-1", gt=0)
     dt: float = key("time step (0: automatic, steps_per_period steps per period of the "
                     "highest frequency to resolve)", "s", ge=0)

@@ -70,3 +70,16 @@ def test_workers_refused_without_fork_before_any_work(monkeypatch):
     with pytest.raises(CaseError, match=r"analysis.workers = 2: .*fork"):
         modaltsb.run(case)            # the default bridge: refused before the setup
     parallel.check_workers(1)         # one process needs no fork
+
+
+def _slow_first(i, step):
+    time.sleep(0.4 if i == 0 else 0.0)
+    return 10 * i
+
+
+def test_combine_folds_in_block_order_and_keeps_nothing():
+    for workers in (1, 2):
+        seen = []
+        out = map_blocks(_slow_first, 4, 1, workers=workers, poll_s=0.05,
+                         combine=lambda i, r: seen.append((i, r)))
+        assert out == [] and seen == [(0, 0), (1, 10), (2, 20), (3, 30)], workers

@@ -360,8 +360,10 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
         h = a_s                     # the old acceleration's buffer takes the next h
         u_s, v_s, a_s = up_s, vp_s, x_s
         u_v, v_v, a_v = up_v + bdt2 * x_v, vp_v + gdt * x_v, x_v
-        # one pass over x_s: its sum is finite unless an entry is not (or it overflows)
-        if not (np.isfinite(np.sum(x_s)) and np.all(np.isfinite(x_v))):
+        # one pass over x_s: its sum is finite unless an entry is not (or the sum
+        # overflows, then every entry is checked)
+        if not (np.all(np.isfinite(x_v)) and (np.isfinite(np.sum(x_s))
+                                               or np.all(np.isfinite(x_s)))):
             raise SolverError(f"non-finite state at step {n}, t = {t1:.5f} s (the leading "
                               f"input at x = {model.positions(t1).max():.3f} m)")
         if progress is not None:

@@ -275,14 +275,16 @@ def sample_moments(rsr: RandomSetup, n_samples: int, errors: str = "raise",
     total = _Sums(n_t)
     failed = np.zeros(n_samples, dtype=bool)
     messages: dict[int, str] = {}
-    results = map_blocks(lambda i, step: run_block(blocks[i], i == 0, step), len(blocks),
-                         run.n_steps, workers, progress)
-    for parts, fails in results:
+    def combine(i: int, result) -> None:
+        parts, fails = result
         for local, samples, first in parts:
             total.merge(local, samples, n_samples, first)
         for j, msg in fails.items():
             failed[j] = True
             messages[j] = msg
+
+    map_blocks(lambda i, step: run_block(blocks[i], i == 0, step), len(blocks), run.n_steps,
+               workers, progress, combine=combine)
     if failed.all():
         raise SolverError(f"every Monte Carlo sample failed; the first: {messages[0]}")
     return SampleMoments(total.t, total.mean, total.s1, total.s2, total.smax, failed,

@@ -85,7 +85,7 @@ def _task(i: int):
 
 def map_blocks(fn: Callable, n_blocks: int, n_steps: int, workers: int = 1,
                progress: Callable[[int, int], None] | None = None,
-               poll_s: float = 0.5) -> list:
+               poll_s: float = 0.5, combine: Callable | None = None) -> list:
     """``[fn(i, step) for i in range(n_blocks)]``, in this process or in worker processes.
 
     Parameters
@@ -104,11 +104,14 @@ def map_blocks(fn: Callable, n_blocks: int, n_steps: int, workers: int = 1,
         ``progress(done, total)`` with the steps of all blocks together.
     poll_s : float
         Seconds between progress reports while workers run.
+    combine : callable, optional
+        ``combine(i, result)``, called in block order as the results arrive; the results
+        are then not kept (the memory of a run does not grow with its number of blocks).
 
     Returns
     -------
     list
-        The results in block order.
+        The results in block order (empty with ``combine``).
 
     Raises
     ------
@@ -118,13 +121,18 @@ def map_blocks(fn: Callable, n_blocks: int, n_steps: int, workers: int = 1,
         The first exception raised by a block (the other blocks are cancelled or stopped).
     """
     total = n_blocks * n_steps
+    out: list = []
+    if combine is None:
+        def take(i, r):
+            out.append(r)
+    else:
+        take = combine
     if workers <= 1 or n_blocks <= 1:
-        out = []
         for i in range(n_blocks):
             step = None
             if progress is not None:
                 step = (lambda n, _, base=i * n_steps: progress(base + n, total))
-            out.append(fn(i, step))
+            take(i, fn(i, step))
         return out
     check_workers(workers)
     ctx = mp.get_context("fork")
@@ -132,21 +140,27 @@ def map_blocks(fn: Callable, n_blocks: int, n_steps: int, workers: int = 1,
     with ProcessPoolExecutor(max_workers=min(workers, n_blocks), mp_context=ctx,
                              initializer=_init, initargs=(fn, counter)) as pool:
         futures = [pool.submit(_task, i) for i in range(n_blocks)]
-        pending = set(futures)
+        pending, nxt = set(futures), 0
         try:
-            while pending:
+            while nxt < n_blocks:
                 done, pending = wait(pending, timeout=poll_s, return_when=FIRST_EXCEPTION)
-                if progress is not None:
-                    progress(min(counter.value, total), total)
+                if progress is not None:      # read without the lock (a killed worker
+                    progress(min(counter.get_obj().value, total), total)   # may hold it)
                 for f in done:
                     if f.exception() is not None:
                         raise f.exception()
+                # fold the finished blocks in block order and let go of their results
+                while nxt < n_blocks and futures[nxt].done():
+                    take(nxt, futures[nxt].result())
+                    futures[nxt] = None
+                    nxt += 1
         except BaseException:
             # stop at once: cancel the queued blocks and end the running ones (the pool
             # would otherwise wait for them, up to a whole crossing each)
             for f in futures:
-                f.cancel()
+                if f is not None:
+                    f.cancel()
             for proc in list(getattr(pool, "_processes", {}).values()):
                 proc.terminate()
             raise
-        return [f.result() for f in futures]
+    return out

@@ -264,9 +264,8 @@ def pseudo_moments(rsr: RandomSetup, outputs: Callable = standard_outputs,
         return part
 
     tot = _Totals(n_t, K, set(psd), int(psd_every))
-    for i, part in enumerate(map_blocks(one_block, len(blocks), run.n_steps, workers,
-                                        progress)):
-        tot.add(part, i == 0)
+    map_blocks(one_block, len(blocks), run.n_steps, workers, progress,
+               combine=lambda i, part: tot.add(part, i == 0))
     psd_time = tot.t[::tot.psd_every]
     psd_out = {name: np.moveaxis(a, -2, 0) for name, a in tot.psd.items()}
     return PseudoMoments(tot.t, tot.mean, tot.var, tot.var_dot, tot.cross, psd_out, psd_time,

@@ -329,15 +329,33 @@ def _step_irregularity(model: CoupledModel, exc: Excitation, t1: float, dt: floa
     return irr
 
 
+def _predictor_coefficients(dt: float, scheme: Scheme) -> tuple[float, float, float]:
+    """(c_uv, c_ua, c_va) of the Newmark predictors u_p = u + c_uv v + c_ua a and
+    v_p = v + c_va a (newmark.py's convention)."""
+    return dt, dt * dt * (0.5 - scheme.beta), dt * (1 - scheme.gamma)
+
+
 def _predict(u, v, a, dt: float, scheme: Scheme):
     """Newmark predictors u_p, v_p (newmark.py's convention) and the α_f-weighted states
     u_w = α_f u + (1 − α_f) u_p, v_w likewise (the predictors themselves when α_f = 0)."""
-    beta, gamma_n, af = scheme.beta, scheme.gamma, scheme.alpha_f
-    up = u + dt * v + dt * dt * (0.5 - beta) * a
-    vp = v + dt * (1 - gamma_n) * a
+    af = scheme.alpha_f
+    c_uv, c_ua, c_va = _predictor_coefficients(dt, scheme)
+    up = u + c_uv * v + c_ua * a
+    vp = v + c_va * a
     if not af:
         return up, vp, up, vp
     return up, vp, af * u + (1 - af) * up, af * v + (1 - af) * vp
+
+
+def _check_finite(model: CoupledModel, n: int, t1: float, *states: np.ndarray) -> None:
+    """Raise SolverError when a state of step n (at t1 [s]) holds a non-finite entry.
+
+    One pass per state: its sum is finite unless an entry is not (or the sum overflows,
+    then every entry is checked)."""
+    for x in states:
+        if not (np.isfinite(np.sum(x)) or np.all(np.isfinite(x))):
+            raise SolverError(f"non-finite state at step {n}, t = {t1:.5f} s (the leading "
+                              f"input at x = {model.positions(t1).max():.3f} m)")
 
 
 def _rho_inputs(model, rows, u_s, v_s, a_s, r_irr, rd_irr, rdd_irr):
@@ -583,9 +601,7 @@ def integrate(model: CoupledModel, excitation: Excitation, dt: float, n_steps: i
         u_s, v_s = up_s + beta * dt * dt * a1_s, vp_s + gamma_n * dt * a1_s
         u_v, v_v = up_v + beta * dt * dt * a1_v, vp_v + gamma_n * dt * a1_v
         a_s, a_v = a1_s, a1_v
-        if not (np.all(np.isfinite(a_s)) and np.all(np.isfinite(a_v))):
-            raise SolverError(f"non-finite state at step {n}, t = {t1:.5f} s (the leading "
-                              f"input at x = {model.positions(t1).max():.3f} m)")
+        _check_finite(model, n, t1, a_s, a_v)
         if comp is not None and n % 200 == 0:
             comp.forget(model.positions(t1).min() - 2.0)
         if progress is not None:

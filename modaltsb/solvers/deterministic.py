@@ -62,6 +62,7 @@ class RunSetup:
     modulation: Modulation
     vehicle_offset: np.ndarray
     lateral_dof: np.ndarray | None
+    output_stack: tuple          # the output rows stacked per state (_stack_rows)
 
 
 def time_step(case: Case, f_excitation: float = 0.0) -> float:
@@ -270,7 +271,6 @@ def setup(case: Case, cache: MutableMapping | None = None,
     if modal is not None:
         outputs = {k: np.asarray(o @ modal.Phi) if sp.issparse(o) else o
                    for k, o in outputs.items()}
-    outputs["stacked"] = _stack_rows(outputs)
     i_veh, i_axle = np.concatenate(i_veh), np.concatenate(i_axle)
     ax_in = np.array(ax_in)
     v_off = np.cumsum([0] + [b.n_q for b in blocks])
@@ -281,7 +281,7 @@ def setup(case: Case, cache: MutableMapping | None = None,
             lateral[i] = v_off[i_veh[i]] + b.lateral_dofs[ax_in[i_axle[i]] - 1]
     return RunSetup(case, S, model, train, dt, n_steps, scheme, outputs,
                     i_veh, i_axle, i_side, i_dir, np.array(ax_veh), ax_in, modulation,
-                    v_off, lateral if np.any(lateral >= 0) else None)
+                    v_off, lateral if np.any(lateral >= 0) else None, _stack_rows(outputs))
 
 
 _DISP_ROWS = ("girder_z", "girder_y", "rail_z_left", "rail_z_right", "rail_y_left",
@@ -323,7 +323,7 @@ def standard_outputs(rs: RunSetup, rec: StepRecord) -> dict[str, np.ndarray]:
     """
     o = rs.outputs
     out: dict[str, np.ndarray] = {}
-    A_u, sl_u, A_a, sl_a = o["stacked"]
+    A_u, sl_u, A_a, sl_a = rs.output_stack
     if A_u is not None:                      # one pass over each structural state
         U = A_u @ rec.u_s
         if A_a is not None:

@@ -59,11 +59,13 @@ from modaltsb.solvers.coupled import (
     CoupledModel,
     Excitation,
     StepRecord,
+    _check_finite,
     _Compliance,
     _contact_solve,
     _factor,
     _irregularity,
     _predict,
+    _predictor_coefficients,
     _rail_force,
     _small_ops,
     _step_irregularity,
@@ -316,6 +318,7 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
     ops = _small_ops(model, cm, cc, ck)
     s = cm * m + cc * c + ck * lam
     bdt2, gdt = beta * dt * dt, gamma_n * dt
+    c_uv, c_ua, c_va = _predictor_coefficients(dt, scheme)
     c_u, c_v, c_a = (-(lam / s))[:, None], (-(c / s))[:, None], (-(am * m / s))[:, None]
     # the modal states are updated in place: a scratch array and the buffer of the next
     # acceleration (swapped with a_s every step), so that no state-sized array is allocated
@@ -327,22 +330,19 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
         if af:
             up_s, vp_s, uw_s, vw_s = _predict(u_s, v_s, a_s, dt, scheme)
         else:       # Newmark: the predictors in place of u_s, v_s (the records are made)
-            _axpy(dt, v_s, u_s)
-            _axpy(dt * dt * (0.5 - beta), a_s, u_s)
-            _axpy(dt * (1 - gamma_n), a_s, v_s)
+            _axpy(c_uv, v_s, u_s)
+            _axpy(c_ua, a_s, u_s)
+            _axpy(c_va, a_s, v_s)
             up_s = uw_s = u_s
             vp_s = vw_s = v_s
         up_v, vp_v, uw_v, vw_v = _predict(u_v, v_v, a_v, dt, scheme)
-        if h.dtype != uw_s.dtype:
-            h = np.empty_like(uw_s)
         np.multiply(uw_s, c_u, out=h)              # S⁻¹ (−α_m M a − C̃ v_w − Λ u_w)
         h += np.multiply(vw_s, c_v, out=work)
         if am:
             h += np.multiply(a_s, c_a, out=work)
         res = None
         if stat is not None:
-            y_p = y + dt * yd + dt * dt * (0.5 - beta) * ydd
-            yd_p = yd + dt * (1 - gamma_n) * ydd
+            y_p, yd_p = _predict(y, yd, ydd, dt, scheme)[:2]
             H, H1 = stat.residual(rows)
             res = (y_p, yd_p, H, ck, -model.speed * (H1 @ F_prev))
         x_s, x_v, p, kin, F1 = _solve(model, rows, s, ops, gam, irr, am, uw_s, vw_s, a_s,
@@ -360,12 +360,7 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
         h = a_s                     # the old acceleration's buffer takes the next h
         u_s, v_s, a_s = up_s, vp_s, x_s
         u_v, v_v, a_v = up_v + bdt2 * x_v, vp_v + gdt * x_v, x_v
-        # one pass over x_s: its sum is finite unless an entry is not (or the sum
-        # overflows, then every entry is checked)
-        if not (np.all(np.isfinite(x_v)) and (np.isfinite(np.sum(x_s))
-                                               or np.all(np.isfinite(x_s)))):
-            raise SolverError(f"non-finite state at step {n}, t = {t1:.5f} s (the leading "
-                              f"input at x = {model.positions(t1).max():.3f} m)")
+        _check_finite(model, n, t1, x_s, x_v)
         if progress is not None:
             progress(n, n_steps)
         if n % record_every == 0:

@@ -122,11 +122,7 @@ def map_blocks(fn: Callable, n_blocks: int, n_steps: int, workers: int = 1,
     """
     total = n_blocks * n_steps
     out: list = []
-    if combine is None:
-        def take(i, r):
-            out.append(r)
-    else:
-        take = combine
+    take = combine or (lambda i, r: out.append(r))
     if workers <= 1 or n_blocks <= 1:
         for i in range(n_blocks):
             step = None

@@ -15,9 +15,9 @@ the pointwise ratio σ_MCM/σ_PEM.  The maximum over time of a sample σ is bias
 PEM variance averaged over a window of m steps has a standard deviation of about
 √(2/(N − 1)) (less for m steps that are not fully correlated); the printed band is the
 simultaneous z √(2/(N − 1)) with the Bonferroni z for α = 1 % over all elements and
-windows, as in ``test_pem_agrees_with_monte_carlo`` (tests/test_montecarlo.py).  Responses whose σ is a linearisation in PEM and a
-per-sample quotient in Monte Carlo (``derailment_coefficient``, ``offload_factor``) are
-printed but left out of the band.
+windows, as in ``test_pem_agrees_with_monte_carlo`` (tests/test_montecarlo.py).
+Responses whose σ is a linearisation in PEM and a per-sample quotient in Monte Carlo
+(``derailment_coefficient``, ``offload_factor``) are printed but left out of the band.
 """
 
 from __future__ import annotations

@@ -245,8 +245,8 @@ class Analysis:
                                  "of columns integrated together (more columns per block: "
                                  "fewer passes over the crossing)", "MB", gt=0)
     workers: int = key("PEM and Monte Carlo: worker processes that integrate blocks of "
-                       "columns at the same time (1: all blocks in this process; > 1 needs "
-                       "the fork start method: Linux; set OPENBLAS_NUM_THREADS=1)", "1", ge=1)
+                       "columns at the same time (0: one per core on Linux, else 1; 1: all "
+                       "blocks in this process; > 1 needs the fork start method)", "1", ge=0)
     speed_kmh: float = key("train speed", "km h-1", gt=0)
     dt: float = key("time step (0: automatic, steps_per_period steps per period of the "
                     "highest frequency to resolve)", "s", ge=0)
@@ -595,7 +595,7 @@ def _check_consistency(case: Case) -> None:
                         "'alignment', 'cross_level', 'gauge'")
     if not case.train.cars:
         raise CaseError("train.cars = []: name at least one vehicle")
-    from modaltsb.vehicle.train import validate_train   # vehicles are validated there
+    from modaltsb.vehicle.train import validate_train  # vehicles are validated there
     validate_train(case)
     t, b = case.track, case.bridge
     if 0.0 < b.pier_height < 1.0:
@@ -685,7 +685,7 @@ def reference_markdown() -> str:
                 allowed.append("`auto`")
             value = default[table][name]
             shown = f"{value:.6g}" if isinstance(value, float) else _toml_value(value)
-            out.append(f"| `{name}` | {meta['type']} | {meta['unit']} | `{shown}` | {'; '.join(allowed)} | "
-                       f"{meta['doc']} |")
+            out.append(f"| `{name}` | {meta['type']} | {meta['unit']} | `{shown}` | "
+                       f"{'; '.join(allowed)} | {meta['doc']} |")
         out.append("")
     return "\n".join(out)

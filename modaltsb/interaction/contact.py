@@ -12,7 +12,8 @@ For inputs at positions x_i the contact rows are
 
     r_e = B q,   dr_e/dx = B' q,   d²r_e/dx² = B'' q,
 
-from the elements' Hermite shape functions N, N', N'' (:func:`~modaltsb.structure.beam3d.point_matrix`)
+from the elements' Hermite shape functions N, N', N''
+(:func:`~modaltsb.structure.beam3d.point_matrix`)
 times the component transformation T.  They are returned as the element DOFs touched by each
 input with their coefficients, so that a solver can also combine cached per-DOF quantities.
 """
@@ -34,29 +35,77 @@ __all__ = ["ContactRows", "ContactReader"]
 _ROW = {"Z": 2, "Y": 1}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ContactRows:
     """Contact rows at one instant.
 
+    Every row is stored with a fixed number k of entries (padded with zero values on column
+    0), so that the three sparse matrices share one index array and are built without any
+    conversion; a row with a duplicate column sums its entries.
+
     Attributes
     ----------
-    B, B1, B2 : scipy.sparse.csr_matrix, shape (n_r, n_q)
-        Rows of r_e, dr_e/dx and d²r_e/dx² on the structural coordinates.
-    keys : ndarray of int, shape (n_r, k)
+    Bh : scipy.sparse.csr_matrix, shape (3 n_r, n_q)
+        [B; B'; B''] on the structural coordinates: rows of r_e, dr_e/dx, d²r_e/dx².
+    keys : ndarray of int, shape (n_r, 12)
         Global key of each element DOF touched by each input (-1: none).
-    coef : ndarray, shape (3, n_r, k)
+    coef : ndarray, shape (3, n_r, 12)
         Coefficients of the physical DOF rows for derivative 0, 1, 2.
+    x : ndarray, shape (n_r,)
+        Positions of the inputs [m].
     """
 
-    B: sp.csr_matrix
-    B1: sp.csr_matrix
-    B2: sp.csr_matrix
+    Bh: sp.csr_matrix
     keys: np.ndarray
     coef: np.ndarray
+    x: np.ndarray
+
+    @property
+    def n_r(self) -> int:
+        return self.keys.shape[0]
+
+    @property
+    def B(self) -> sp.csr_matrix:
+        """Rows of r_e = B q, shape (n_r, n_q)."""
+        return self._part(0)
+
+    @property
+    def B1(self) -> sp.csr_matrix:
+        """Rows of dr_e/dx = B' q."""
+        return self._part(1)
+
+    @property
+    def B2(self) -> sp.csr_matrix:
+        """Rows of d²r_e/dx² = B'' q."""
+        return self._part(2)
+
+    @property
+    def B01(self) -> sp.csr_matrix:
+        """[B; B'], shape (2 n_r, n_q)."""
+        return self._part(0, 2)
+
+    def _part(self, dv: int, n_blocks: int = 1) -> sp.csr_matrix:
+        """Rows of derivatives dv … dv + n_blocks − 1 (views of Bh's arrays, cached)."""
+        cache = self.__dict__.setdefault("_parts", {})
+        if (dv, n_blocks) not in cache:
+            n = self.n_r
+            A = self.Bh
+            lo, hi = A.indptr[dv * n], A.indptr[(dv + n_blocks) * n]
+            cache[dv, n_blocks] = sp.csr_matrix(
+                (A.data[lo:hi], A.indices[lo:hi],
+                 A.indptr[dv * n:(dv + n_blocks) * n + 1] - lo),
+                shape=(n * n_blocks, A.shape[1]))
+        return cache[dv, n_blocks]
 
 
 class ContactReader:
     """Reads the contact rows of a fixed set of inputs at any positions.
+
+    At construction every element of the members the inputs read is tabulated along x
+    (global position, length, its 12 DOF keys and their rows of the component
+    transformation T), so that :meth:`at` is a handful of array operations: one search of
+    the element table, the Hermite coefficients of all inputs at once and a gather of the
+    T rows — no loop over inputs and no sparse conversion per call.
 
     Parameters
     ----------
@@ -85,17 +134,83 @@ class ContactReader:
             self.offset = np.stack([np.zeros(len(side)), y, np.full(len(side), lv.deck)], 1)
         self.row = np.array([_ROW[d] for d in direction])
         self.n_r = len(side)
-        # placed components carrying each member, sorted by x
-        self._ranges = {}
-        for name in set(self.member):
-            parts = [(p.placement.x0, p.placement.x0 + p.component.length, k)
-                     for k, p in enumerate(structure.parts)
-                     if name in p.component.members and p.placement.kind != "pier"]
-            parts.sort()
-            self._ranges[name] = np.array(parts)
         # global key of a physical DOF: offset of its part + local DOF index
         self._key_base = np.cumsum([0] + [p.component.n_dofs for p in structure.parts])
+        self.n_keys = int(self._key_base[-1])
         self._rows_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._ranges = {}
+        self._tables = {name: self._element_table(name) for name in sorted(set(self.member))}
+        self._member_id = np.array([sorted(self._tables).index(m) for m in self.member])
+        self.key_x = self._node_x()
+        self._direct = all(_is_selection(p.reduced.T) for p in structure.parts)
+        if self._direct:
+            self._key_col, self._key_val = self._selection_rows()
+
+    # ------------------------------------------------------------------ tables
+    def _element_table(self, name: str) -> dict:
+        """Elements of member ``name`` over every (non-pier) part, sorted by x."""
+        x0, L, part, elem = [], [], [], []
+        ranges = []
+        for k, p in enumerate(self.structure.parts):
+            if name not in p.component.members or p.placement.kind == "pier":
+                continue
+            m = p.component.members[name]
+            if m.vertical:
+                raise ModelError(f"member {name!r} of part {k} is vertical: wheels cannot "
+                                 "run on it")
+            ne = len(m.s) - 1
+            x0.append(p.placement.x0 + m.s[:-1])
+            L.append(np.diff(m.s))
+            part.append(np.full(ne, k))
+            elem.append(np.arange(ne))
+            ranges.append((p.placement.x0, p.placement.x0 + p.component.length, k))
+        ranges.sort()
+        self._ranges[name] = np.array(ranges)
+        x0, L = np.concatenate(x0), np.concatenate(L)
+        part, elem = np.concatenate(part), np.concatenate(elem)
+        order = np.argsort(x0, kind="stable")
+        x0, L, part, elem = x0[order], L[order], part[order], elem[order]
+        dofs = np.empty((len(x0), 12), dtype=int)
+        for k in np.unique(part):
+            sel = part == k
+            m = self.structure.parts[k].component.members[name]
+            e = elem[sel]
+            dofs[sel] = np.concatenate([m.node_dof[e], m.node_dof[e + 1]], axis=1)
+        keys = np.where(dofs >= 0, self._key_base[part][:, None] + dofs, -1)
+        return {"x0": x0, "L": L, "part": part, "dofs": dofs, "keys": keys,
+                "x_end": x0[-1] + L[-1]}
+
+    def _node_x(self) -> np.ndarray:
+        """x [m] of the node of every physical DOF key (inf for DOFs of no horizontal
+        member, e.g. piers), for dropping compliance entries the train has passed."""
+        out = np.full(self.n_keys, np.inf)
+        for k, p in enumerate(self.structure.parts):
+            if p.placement.kind == "pier":
+                continue
+            for m in p.component.members.values():
+                if not hasattr(m, "s") or m.vertical:      # a single node, or a pier
+                    continue
+                nd = m.node_dof
+                ok = nd >= 0
+                xs = np.broadcast_to((p.placement.x0 + m.s)[:, None], nd.shape)
+                out[self._key_base[k] + nd[ok]] = xs[ok]
+        return out
+
+    def _selection_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """Global coordinate and value of every physical DOF key when each row of every
+        T has at most one entry (the unreduced model): u_d = val · q[col] (col -1: the DOF
+        is grounded or absent)."""
+        col = -np.ones(self.n_keys, dtype=int)
+        val = np.zeros(self.n_keys)
+        for k, p in enumerate(self.structure.parts):
+            T = sp.csr_matrix(p.reduced.T)
+            T.eliminate_zeros()
+            rows = np.repeat(np.arange(T.shape[0]), np.diff(T.indptr))
+            g = p.index[T.indices]
+            ok = g >= 0
+            col[self._key_base[k] + rows[ok]] = g[ok]
+            val[self._key_base[k] + rows[ok]] = T.data[ok]
+        return col, val
 
     # ------------------------------------------------------------------ geometry
     def extent(self) -> tuple[float, float]:
@@ -118,28 +233,38 @@ class ContactReader:
                              "analysis.run_in/run_out/duration")
 
     def _locate(self, x: np.ndarray):
-        """Part, element, xi and element length of each input (part -1: rigid ground)."""
-        part = -np.ones(self.n_r, dtype=int)
-        elem = np.zeros(self.n_r, dtype=int)
+        """Element (row of its member's table, -1: rigid ground), xi and length of each
+        input."""
+        elem = -np.ones(self.n_r, dtype=int)
         xi = np.zeros(self.n_r)
         L = np.ones(self.n_r)
-        for name, rng in self._ranges.items():
-            sel = np.flatnonzero(self.member == name)
-            if not sel.size:
-                continue
+        for j, (name, tab) in enumerate(sorted(self._tables.items())):
+            sel = np.flatnonzero(self._member_id == j)
             xs = x[sel]
-            k = np.clip(np.searchsorted(rng[:, 0], xs, side="right") - 1, 0, len(rng) - 1)
-            inside = (xs >= rng[k, 0] - 1e-9) & (xs <= rng[k, 1] + 1e-9)
-            sel, xs, k = sel[inside], xs[inside], k[inside]
-            for kk in np.unique(k):
-                here = k == kk
-                p = int(rng[kk, 2])
-                placed = self.structure.parts[p]
-                m = placed.component.members[name]
-                e, z = m.locate(xs[here] - placed.placement.x0)
-                part[sel[here]], elem[sel[here]], xi[sel[here]] = p, e, z
-                L[sel[here]] = m.s[e + 1] - m.s[e]
-        return part, elem, xi, L
+            e = np.clip(np.searchsorted(tab["x0"], xs, side="right") - 1, 0, len(tab["x0"]) - 1)
+            inside = (xs >= tab["x0"][0] - 1e-9) & (xs <= tab["x_end"] + 1e-9)
+            Le = tab["L"][e]
+            elem[sel] = np.where(inside, e, -1)
+            xi[sel] = np.clip((xs - tab["x0"][e]) / Le, 0.0, 1.0)
+            L[sel] = Le
+        return elem, xi, L
+
+    def keys_between(self, x_lo: np.ndarray, x_hi: np.ndarray) -> np.ndarray:
+        """Keys of the element DOFs that the inputs touch while each moves from x_lo to
+        x_hi [m] (unique, sorted)."""
+        out = []
+        for j, (name, tab) in enumerate(sorted(self._tables.items())):
+            sel = self._member_id == j
+            if not np.any(sel):
+                continue
+            lo = np.searchsorted(tab["x0"], x_lo[sel], side="right") - 1
+            hi = np.searchsorted(tab["x0"], x_hi[sel], side="right") - 1
+            lo, hi = np.clip(lo, 0, None), np.clip(hi, -1, len(tab["x0"]) - 1)
+            spans = np.unique(np.concatenate([np.arange(a, b + 1) for a, b in zip(lo, hi)]
+                                             + [np.zeros(0, dtype=int)]))
+            out.append(tab["keys"][spans].ravel())
+        keys = np.unique(np.concatenate(out)) if out else np.zeros(0, dtype=int)
+        return keys[keys >= 0]
 
     # ------------------------------------------------------------------ rows
     def dof_rows(self, key: int) -> tuple[np.ndarray, np.ndarray]:
@@ -162,54 +287,88 @@ class ContactReader:
         self._rows_cache[key] = out
         return out
 
+    def dof_matrix(self, keys: np.ndarray) -> sp.csc_matrix:
+        """R (n_q, m): column j holds the row R_d of the physical DOF ``keys[j]`` (u_d = R_d q)."""
+        keys = np.asarray(keys, dtype=int)
+        n_q = self.structure.n_dofs
+        if self._direct:
+            col, val = self._key_col[keys], self._key_val[keys]
+            ok = col >= 0
+            return sp.csc_matrix((val[ok], (col[ok], np.flatnonzero(ok))),
+                                 shape=(n_q, len(keys)))
+        rows, cols, vals = [], [], []
+        for j, k in enumerate(keys):
+            c, v = self.dof_rows(int(k))
+            rows.append(c); vals.append(v); cols.append(np.full(len(c), j))
+        return sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows),
+                              np.concatenate(cols))), shape=(n_q, len(keys)))
+
     def at(self, x: np.ndarray) -> ContactRows:
         """Contact rows of all inputs at positions ``x`` [m] (shape (n_r,))."""
-        part, elem, xi, L = self._locate(np.asarray(x, dtype=float))
-        n_s = self.structure.n_dofs
-        keys = -np.ones((self.n_r, 12), dtype=int)
-        coef = np.zeros((3, self.n_r, 12))
-        groups: dict = {}
-        for i in np.flatnonzero(part >= 0):
-            groups.setdefault((part[i], self.member[i], tuple(self.offset[i])), []).append(i)
-        rows, cols, vals = [[], [], []], [[], [], []], [[], [], []]
-        for (p, name, off), idx in groups.items():
-            idx = np.array(idx)
-            placed = self.structure.parts[p]
-            m = placed.component.members[name]
-            dofs = m.node_dof[elem[idx][:, None] + np.array([0, 1])].reshape(len(idx), 12)
-            for dv in range(3):
-                P = beam3d.point_matrix(xi[idx], L[idx], off, dv)       # (n, 6, 12)
-                coef[dv, idx] = P[np.arange(len(idx)), self.row[idx]]
-            ok = dofs >= 0
-            coef[:, idx] *= ok
-            keys[idx] = np.where(ok, self._key_base[p] + dofs, -1)
-            T = placed.reduced.T
-            good = placed.index >= 0
-            if sp.issparse(T):
-                Ts = T.tocsr()[np.where(ok, dofs, 0).ravel()]          # (n*12, n_red)
-                Ts = Ts.tocoo()
-                r_in, c_loc = Ts.row // 12, Ts.col
-                k_in = Ts.row % 12
-                keep = good[c_loc]
-                for dv in range(3):
-                    w = coef[dv, idx][r_in, k_in] * Ts.data
-                    rows[dv].append(idx[r_in[keep]])
-                    cols[dv].append(placed.index[c_loc[keep]])
-                    vals[dv].append(w[keep])
-            else:
-                Tg = T[np.where(ok, dofs, 0)][:, :, good]               # (n, 12, n_loc)
-                gcols = placed.index[good]
-                for dv in range(3):
-                    dense = np.einsum("nk,nkl->nl", coef[dv, idx], Tg)
-                    rows[dv].append(np.repeat(idx, len(gcols)))
-                    cols[dv].append(np.tile(gcols, len(idx)))
-                    vals[dv].append(dense.ravel())
-        mats = []
+        x = np.asarray(x, dtype=float)
+        elem, xi, L = self._locate(x)
+        n_r = self.n_r
+        on = elem >= 0
+        keys = -np.ones((n_r, 12), dtype=int)
+        dofs = -np.ones((n_r, 12), dtype=int)
+        part = -np.ones(n_r, dtype=int)
+        for j, tab in enumerate(self._tables[n] for n in sorted(self._tables)):
+            sel = on & (self._member_id == j)
+            keys[sel] = tab["keys"][elem[sel]]
+            dofs[sel] = tab["dofs"][elem[sel]]
+            part[sel] = tab["part"][elem[sel]]
+        idx = np.arange(n_r)
+        coef = np.empty((3, n_r, 12))
         for dv in range(3):
-            if rows[dv]:
-                A = sp.coo_matrix((np.concatenate(vals[dv]), (np.concatenate(rows[dv]),
-                                   np.concatenate(cols[dv]))), shape=(self.n_r, n_s)).tocsr()
-            else:
-                A = sp.csr_matrix((self.n_r, n_s))
-            mats.append(A)
-        return ContactRows(*mats, keys, coef)
+            coef[dv] = beam3d.point_matrix(xi, L, self.offset, dv)[idx, self.row]
+        coef *= keys >= 0
+        if self._direct:
+            safe = np.where(keys >= 0, keys, 0)
+            cols = self._key_col[safe]
+            vals = coef * np.where(cols >= 0, self._key_val[safe], 0.0)
+            cols = np.where(cols >= 0, cols, 0)
+        else:
+            cols, vals = self._dense_rows(part, dofs, coef)
+        k = cols.shape[1]
+        Bh = sp.csr_matrix((vals.reshape(-1), np.tile(cols, (3, 1)).reshape(-1),
+                            np.arange(0, 3 * n_r * k + 1, k)),
+                           shape=(3 * n_r, self.structure.n_dofs))
+        return ContactRows(Bh, keys, coef, x)
+
+    def _dense_rows(self, part, dofs, coef):
+        """Rows of the inputs through dense component transformations (reduced model):
+        columns (n_r, k) and values (3, n_r, k), padded to the widest part (grounded
+        interface columns carry zero)."""
+        n_r = self.n_r
+        parts = self.structure.parts
+        here = np.unique(part[part >= 0])
+        width = max([parts[p].reduced.n_reduced for p in here] + [1])
+        cols = np.zeros((n_r, width), dtype=int)
+        vals = np.zeros((3, n_r, width))
+        groups: dict = {}
+        for p in here:                       # identical components share one T
+            groups.setdefault(id(parts[p].reduced), []).append(p)
+        for plist in groups.values():
+            T = parts[plist[0]].reduced.T
+            T = T.toarray() if sp.issparse(T) else np.asarray(T)
+            sel = np.flatnonzero(np.isin(part, plist))
+            ok = dofs[sel] >= 0
+            rows = T[np.where(ok, dofs[sel], 0)]                      # (n, 12, n_red)
+            w = T.shape[1]
+            for dv in range(3):
+                vals[dv, sel, :w] = np.einsum("nk,nkl->nl", coef[dv, sel] * ok, rows)
+            for p in plist:
+                mine = sel[part[sel] == p]
+                g = parts[p].index
+                cols[mine, :w] = np.where(g >= 0, g, 0)
+                vals[:, mine, :w] *= g >= 0
+        return cols, vals
+
+
+def _is_selection(T) -> bool:
+    """Whether every row of T has at most one nonzero (a permutation/selection)."""
+    if not sp.issparse(T):
+        return False
+    T = sp.csr_matrix(T, copy=True)
+    T.eliminate_zeros()
+    return bool(np.all(np.diff(T.indptr) <= 1))

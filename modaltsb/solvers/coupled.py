@@ -34,17 +34,18 @@ equation of motion at t = 0.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from modaltsb.errors import SolverError
 from modaltsb.interaction.contact import ContactReader, ContactRows
+from modaltsb.solvers.factor import factorize
 from modaltsb.solvers.newmark import Scheme
+from modaltsb.threads import blas_threads
 
 __all__ = ["CoupledModel", "Excitation", "integrate", "StepRecord"]
 
@@ -123,9 +124,8 @@ class CoupledModel:
         rows = self.reader.at(self.positions(t))
         if self.modal is None:
             return rows
-        Phi = self.modal.Phi
-        return ContactRows(*(sp.csr_matrix(np.asarray(A @ Phi)) for A in
-                             (rows.B, rows.B1, rows.B2)), rows.keys, rows.coef)
+        return ContactRows(sp.csr_matrix(np.asarray(rows.Bh @ self.modal.Phi)), rows.keys,
+                           rows.coef, rows.x)
 
 
 @dataclass(frozen=True)
@@ -172,98 +172,105 @@ class StepRecord:
 class _Compliance:
     """Compliance of the rail DOFs that the wheels touch, for one factorised S.
 
-    For every physical DOF d (global key) reached by a wheel it keeps the column
-    w_d = S⁻¹ R_dᵀ (R_d: the row of DOF d in q_s) and the DOF-to-DOF compliance
-    D[d, e] = R_d S⁻¹ R_eᵀ, computed once when a wheel first reaches the DOF and dropped
-    when the last wheel has passed.  With the contact coefficients C (B = C R, and C_h for
-    [B; B'; B'']) the step needs G = C_h D Cᵀ and S⁻¹ Bᵀ μ = Wᵀ Cᵀ μ only."""
+    For every physical DOF d (global key) reached by a wheel it keeps the DOF-to-DOF
+    compliance D[d, e] = R_d S⁻¹ R_eᵀ (R_d: the row of DOF d in q_s) and, when
+    ``keep_columns``, the column w_d = S⁻¹ R_dᵀ.  A DOF enters when a wheel first reaches
+    it, together with every DOF the wheels reach within the next ``ahead`` metres (one
+    multi-column solve per batch instead of one solve per DOF), and leaves once the last
+    wheel has passed.  With the contact coefficients C (B = C R, and C_h for
+    [B; B'; B'']) the step needs G = C_h D Cᵀ and S⁻¹ Bᵀ μ = Wᵀ Cᵀ μ only.
 
-    def __init__(self, lu, reader: ContactReader, n_s: int) -> None:
+    Parameters
+    ----------
+    lu : Factor
+        The factorised S (``solve`` for many columns).
+    reader : ContactReader
+        The contact reader of the structure.
+    n_s : int
+        Structural coordinates.
+    keep_columns : bool
+        Keep the columns w_d (needed by :meth:`apply`, for many right-hand sides).
+    ahead : float
+        Look-ahead of a batch of new DOFs [m].
+    """
+
+    def __init__(self, lu, reader: ContactReader, n_s: int, keep_columns: bool = True,
+                 ahead: float = 4.0) -> None:
         self.lu, self.reader, self.n_s = lu, reader, n_s
-        self.slot: dict[int, int] = {}
-        self.x: dict[int, float] = {}      # x of the node of each cached key [m]
-        self._Wt = np.zeros((64, n_s))     # row j: w of slot j
+        self.ahead = float(ahead)
+        self.slot_of = -np.ones(reader.n_keys, dtype=int)     # slot of each key, -1: none
+        self.keys = np.zeros(0, dtype=int)                     # key of each slot
+        self._Wt = np.zeros((64, n_s)) if keep_columns else None   # row j: w of slot j
         self._D = np.zeros((64, 64))
+        self.R = sp.csc_matrix((n_s, 0))                       # column j: R_dᵀ of slot j
         self.n = 0
 
-    def _new(self, keys: np.ndarray):
-        """(keys, rows, R) of the DOFs in ``keys`` not cached yet (None if there are none);
-        R (n_s, m) holds their rows R_dᵀ as columns."""
-        new = [int(k) for k in np.unique(keys[keys >= 0]) if int(k) not in self.slot]
-        if not new:
-            return None
-        rows = [self.reader.dof_rows(k) for k in new]
-        R = np.zeros((self.n_s, len(new)))
-        for j, (cols, vals) in enumerate(rows):
-            R[cols, j] += vals
-        return new, rows, R
-
-    def _register(self, new: list, base: int) -> None:
-        for j, k in enumerate(new):
-            self.slot[k] = base + j
-            self.x[k] = _key_x(self.reader, k)
-
-    def _kept(self, x_min: float):
-        """(kept keys, their slots) of the nodes at or ahead of x_min; None if all are."""
-        kept = [k for k in self.slot if self.x[k] >= x_min]
-        if len(kept) == len(self.slot):
-            return None
-        return kept, np.array([self.slot[k] for k in kept], dtype=int)
-
-    def _relabel(self, kept: list) -> None:
-        self.n = len(kept)
-        self.slot = {k: j for j, k in enumerate(kept)}
-        self.x = {k: self.x[k] for k in kept}
-
-    def _add(self, keys: np.ndarray) -> None:
-        found = self._new(keys)
-        if found is None:
+    def _add(self, keys: np.ndarray, x: np.ndarray | None = None) -> None:
+        """Cache the DOFs of ``keys`` not cached yet, and those of the next ``ahead`` metres
+        of the inputs at ``x`` with them."""
+        k = np.unique(keys[keys >= 0])
+        new = k[self.slot_of[k] < 0]
+        if not new.size:
             return
-        new, rows, R = found
-        W = self.lu.solve(R)
+        if x is not None and self.ahead > 0:
+            more = self.reader.keys_between(x, x + self.ahead)
+            new = np.union1d(new, more[self.slot_of[more] < 0])
+        R = self.reader.dof_matrix(new)                        # (n_s, m)
+        W = self.lu.solve(R.toarray(order="C"))
         base, m = self.n, len(new)
-        if base + m > self._Wt.shape[0]:
-            cap = 2 * (base + m)
-            grown = np.zeros((cap, self.n_s))
-            grown[:base] = self._Wt[:base]
-            self._Wt = grown
+        n = base + m
+        if n > self._D.shape[0]:
+            cap = 2 * n
             D = np.zeros((cap, cap))
             D[:base, :base] = self._D[:base, :base]
             self._D = D
-        self._Wt[base:base + m] = W.T
-        self.n = n = base + m
-        for j, (cols, vals) in enumerate(rows):
-            d = self._Wt[:n, cols] @ vals          # R_j S⁻¹ R_iᵀ for every slot i
-            self._D[base + j, :n] = d
-            self._D[:n, base + j] = d               # S is symmetric
-        self._register(new, base)
+            if self._Wt is not None:
+                grown = np.zeros((cap, self.n_s))
+                grown[:base] = self._Wt[:base]
+                self._Wt = grown
+        self.R = sp.hstack([self.R, R], format="csc")
+        block = np.asarray(self.R.T @ W)                       # (n, m): R_i S⁻¹ R_jᵀ
+        self._D[:n, base:n] = block
+        self._D[base:n, :n] = block.T                          # S is symmetric
+        if self._Wt is not None:
+            self._Wt[base:n] = W.T
+        self.slot_of[new] = base + np.arange(m)
+        self.keys = np.concatenate([self.keys, new])
+        self.n = n
 
     def coefficients(self, rows: ContactRows):
-        """(C, C_h): B = C R and [B; B'; B''] = C_h R on the cached slots (sparse)."""
-        self._add(rows.keys)
-        n_r = rows.keys.shape[0]
-        ok = rows.keys >= 0
-        slots = np.array([self.slot[int(k)] for k in rows.keys[ok]], dtype=int)
-        inp = np.nonzero(ok)[0]
-        mats = [sp.csr_matrix((rows.coef[dv][ok], (inp, slots)), shape=(n_r, self.n))
-                for dv in range(3)]
-        return mats[0], sp.vstack(mats).tocsr()
+        """(C, C_h, used): B = C R and [B; B'; B''] = C_h R on the cached slots ``used``
+        that the rows touch (sparse, columns in the order of ``used``)."""
+        self._add(rows.keys, rows.x)
+        keys = rows.keys
+        ok = keys >= 0
+        slots = self.slot_of[np.where(ok, keys, 0)]
+        used = np.unique(slots[ok])
+        n_r, k = keys.shape
+        if not used.size:                 # every input off the structure
+            return sp.csr_matrix((n_r, 0)), sp.csr_matrix((3 * n_r, 0)), used
+        pos = np.where(ok, np.searchsorted(used, slots), 0)
+        data = np.where(ok, rows.coef, 0.0)
+        ptr = np.arange(0, 3 * n_r * k + 1, k)
+        C_h = sp.csr_matrix((data.reshape(-1), np.tile(pos, (3, 1)).reshape(-1), ptr),
+                            shape=(3 * n_r, len(used)))
+        C = sp.csr_matrix((data[0].reshape(-1), pos.reshape(-1), ptr[:n_r + 1]),
+                          shape=(n_r, len(used)))
+        return C, C_h, used
 
-    def restricted(self, C, C_h):
-        """(C, C_h, D) on the slots the rows use only (a few hundred of the cached ones)."""
-        used = np.unique(C_h.indices)
-        return C[:, used], C_h[:, used], self._D[np.ix_(used, used)]
+    def D_used(self, used: np.ndarray) -> np.ndarray:
+        """D on the slots ``used``, (n_used, n_used) (one flat gather)."""
+        cap = self._D.shape[1]
+        return self._D.reshape(-1).take(used[:, None] * cap + used[None, :])
 
-    def G(self, C, C_h) -> np.ndarray:
+    def G(self, C, C_h, used) -> np.ndarray:
         """[B; B'; B''] S⁻¹ Bᵀ = C_h D Cᵀ, shape (3 n_r, n_r)."""
-        C, C_h, D = self.restricted(C, C_h)
-        CD = np.asarray(C @ D)                                # (n_r, n_used); D symmetric
+        CD = np.asarray(C @ self.D_used(used))                # (n_r, n_used); D symmetric
         return np.asarray(C_h @ CD.T)
 
-    def apply(self, C, mu: np.ndarray) -> np.ndarray:
+    def apply(self, C, used, mu: np.ndarray) -> np.ndarray:
         """S⁻¹ Bᵀ μ = Wᵀ (Cᵀ μ), shape (n_s, n_col)."""
-        used = np.unique(C.indices)
-        c = np.asarray(C[:, used].T @ mu)                     # (n_used, n_col)
+        c = np.asarray(C.T @ mu)                               # (n_used, n_col)
         W = self._Wt[used]
         if np.iscomplexobj(c):
             return W.T @ c.real + 1j * (W.T @ c.imag)
@@ -271,33 +278,26 @@ class _Compliance:
 
     def forget(self, x_min: float) -> None:
         """Drop the slots of nodes behind x_min [m] (every wheel has passed them)."""
-        found = self._kept(x_min)
-        if found is None:
+        if not self.n:
             return
-        kept, idx = found
-        self._Wt[:len(kept)] = self._Wt[idx]
-        self._D[:len(kept), :len(kept)] = self._D[np.ix_(idx, idx)]
-        self._relabel(kept)
-
-
-class _DenseFactor:
-    """LU of a dense matrix with the ``solve`` method of SuperLU."""
-
-    def __init__(self, A: np.ndarray) -> None:
-        self.lu = sla.lu_factor(np.asarray(A), check_finite=False)
-
-    def solve(self, b: np.ndarray) -> np.ndarray:
-        return sla.lu_solve(self.lu, b, check_finite=False)
+        keep = self.reader.key_x[self.keys] >= x_min
+        if keep.all():
+            return
+        idx = np.flatnonzero(keep)
+        m = len(idx)
+        self._D[:m, :m] = self._D[np.ix_(idx, idx)]
+        if self._Wt is not None:
+            self._Wt[:m] = self._Wt[idx]
+        self.R = self.R[:, idx]
+        self.slot_of[self.keys[~keep]] = -1
+        self.keys = self.keys[idx]
+        self.slot_of[self.keys] = np.arange(m)
+        self.n = m
 
 
 def _factor(A):
-    if not sp.issparse(A):           # modal structure with full damping: dense blocks
-        return _DenseFactor(A)
-    A = A.tocsc()
-    try:   # minimum degree on AᵀA: the least fill for both the CB and the FE matrices
-        return spla.splu(A, permc_spec="MMD_ATA")
-    except RuntimeError as exc:
-        raise SolverError(f"structural effective matrix is singular: {exc}") from None
+    """The structural matrix factorised for repeated solves (:mod:`modaltsb.solvers.factor`)."""
+    return factorize(A)
 
 
 def _irregularity(model: CoupledModel, exc: Excitation, t: float):
@@ -380,12 +380,20 @@ def _rail_force(model, gamma, u_v, v_v, a_v, r, r_dot, r_ddot, re_dot):
 def _vehicle_terms(model, gamma, ra, rv, re, ru, wa, wv, wu, a_v, v_v, u_v):
     """F_r = f_r γ − ρ (the force on the rails) and g_v of the residual, from the inputs'
     r̈, ṙ, ṙ_e, r (``ra``, ``rv``, ``re``, ``ru``) and the weighted vehicle states."""
-    rho = (model.M_rr @ ra + wa * (model.M_rq @ a_v) + model.C_rr @ rv + model.C_re @ re
-           + wv * (model.C_rq @ v_v) + model.K_rr @ ru + wu * (model.K_rq @ u_v))
-    g_v = (np.outer(model.f_q, gamma) - wa * (model.M_v @ a_v) - wv * (model.C_v @ v_v)
-           - wu * (model.K_v @ u_v) - model.M_qr @ ra - model.C_qr @ rv - model.C_qe @ re
-           - model.K_qr @ ru)
+    rho = (model.M_rr @ ra + model.C_rr @ rv + model.C_re @ re + model.K_rr @ ru
+           + _weighted(wv, model.C_rq, v_v) + _weighted(wu, model.K_rq, u_v))
+    g_v = (np.outer(model.f_q, gamma) - _weighted(wv, model.C_v, v_v)
+           - _weighted(wu, model.K_v, u_v) - model.M_qr @ ra - model.C_qr @ rv
+           - model.C_qe @ re - model.K_qr @ ru)
+    if wa:                     # α_m = 0 (Newmark): the accelerations carry no weight
+        rho += wa * (model.M_rq @ a_v)
+        g_v -= wa * (model.M_v @ a_v)
     return np.outer(model.f_r, gamma) - rho, g_v
+
+
+def _weighted(w: float, A, x: np.ndarray):
+    """w A x, or 0 without forming A x when w = 0."""
+    return w * (A @ x) if w else 0.0
 
 
 def _residual(model, rows, gamma, irr, wu, wv, wa, u_s, v_s, a_s, u_v, v_v, a_v):
@@ -396,18 +404,23 @@ def _residual(model, rows, gamma, irr, wu, wv, wa, u_s, v_s, a_s, u_v, v_v, a_v)
     r_irr, rd_irr, rdd_irr = irr
     v = model.speed
     if rows is not None:
-        B, B1, B2 = rows.B, rows.B1, rows.B2
-        ra = wa * (B @ a_s) + wv * 2 * v * (B1 @ v_s) + wu * v * v * (B2 @ u_s)
-        rv = wv * (B @ v_s) + wu * v * (B1 @ u_s)
-        re = wv * (B @ v_s)
-        ru = wu * (B @ u_s)
+        n_r = model.n_r
+        Pu = rows.Bh @ u_s                                  # B u, B' u, B'' u
+        Pv = rows.B01 @ v_s if wv else np.zeros((2 * n_r,) + u_s.shape[1:])
+        ra = wv * 2 * v * Pv[n_r:] + wu * v * v * Pu[2 * n_r:]
+        if wa:
+            ra = ra + wa * (rows.B @ a_s)
+        rv = wv * Pv[:n_r] + wu * v * Pu[n_r:2 * n_r]
+        re = wv * Pv[:n_r]
+        ru = wu * Pu[:n_r]
     else:
         ra = rv = re = ru = np.zeros_like(r_irr)
     F_r, g_v = _vehicle_terms(model, gamma, ra + rdd_irr, rv + rd_irr, re, ru + r_irr,
                               wa, wv, wu, a_v, v_v, u_v)
     if model.n_s:
-        g_s = rows.B.T @ F_r - wa * (model.M_s @ a_s) - wv * (model.C_s @ v_s) \
-            - wu * (model.K_s @ u_s)
+        g_s = rows.B.T @ F_r - _weighted(wv, model.C_s, v_s) - _weighted(wu, model.K_s, u_s)
+        if wa:
+            g_s = g_s - wa * (model.M_s @ a_s)
     else:
         g_s = np.zeros((0, len(gamma)))
     return g_s, g_v
@@ -416,13 +429,15 @@ def _residual(model, rows, gamma, irr, wu, wv, wa, u_s, v_s, a_s, u_v, v_v, a_v)
 @dataclass(frozen=True)
 class _SmallOps:
     """Time-invariant blocks of cm M + cc C + ck K of the coupled system (module docstring):
-    X, Y on the rail side, W and S_v on the vehicle side, and S_v⁻¹ W."""
+    X, Y on the rail side, W and S_v on the vehicle side, S_v⁻¹ W, and
+    Q = X − Y S_v⁻¹ W (the contact system is I + Q G)."""
 
     X: np.ndarray
     Y: np.ndarray
     W: np.ndarray
     Sv_lu: object
     SvW: np.ndarray
+    Q: np.ndarray
 
 
 def _small_ops(model: CoupledModel, cm: float, cc: float, ck: float,
@@ -443,7 +458,7 @@ def _small_ops(model: CoupledModel, cm: float, cc: float, ck: float,
         if not np.all(np.isfinite(Sv_lu[0])) or np.any(np.diag(Sv_lu[0]) == 0):
             raise SolverError("vehicle effective matrix is singular")
         SvW = sla.lu_solve(Sv_lu, W, check_finite=False)
-    return _SmallOps(X, Y, W, Sv_lu, SvW)
+    return _SmallOps(X, Y, W, Sv_lu, SvW, X - Y @ SvW if model.n_v else X)
 
 
 def _lu_solve(lu, b: np.ndarray) -> np.ndarray:
@@ -458,13 +473,13 @@ def _lu_solve(lu, b: np.ndarray) -> np.ndarray:
 def _contact_solve(model, ops, G, p0, g_v):
     """μ and x_v of the contact system (the n_r unknowns of :func:`_eliminate`)."""
     n_r, n_v = model.n_r, model.n_v
-    A = np.eye(n_r) + ops.X @ G
-    rhs = ops.X @ p0
+    A = ops.Q @ G
+    A[np.diag_indices(n_r)] += 1.0
+    rhs = ops.Q @ p0
     Svg = None
     if n_v:
         Svg = _lu_solve(ops.Sv_lu, g_v)
-        A -= ops.Y @ (ops.SvW @ G)
-        rhs = rhs + ops.Y @ (Svg - ops.SvW @ p0)
+        rhs = rhs + ops.Y @ Svg
     try:
         lu = sla.lu_factor(A, check_finite=False)
     except (ValueError, np.linalg.LinAlgError) as exc:
@@ -479,14 +494,13 @@ def _eliminate(model, rows, comp: _Compliance | None, S_s_lu, ops: _SmallOps, g_
 
     With μ = X p + Y a_v (n_r unknowns), p = p0 − G μ and a_v = S_v⁻¹ (g_v − W p):
     (I + X G − Y S_v⁻¹ W G) μ = X p0 + Y S_v⁻¹ (g_v − W p0)."""
-    n_r, n_v = model.n_r, model.n_v
     if not model.n_s or rows is None:
         # rigid track: only the vehicle DOFs remain
         return np.zeros((0, g_v.shape[1]), g_v.dtype), _lu_solve(ops.Sv_lu, g_v)
-    Bh = sp.vstack([rows.B, rows.B1, rows.B2]).tocsr()
+    Bh = rows.Bh
     if comp is not None:
-        C, C_h = comp.coefficients(rows)
-        G = comp.G(C, C_h)                               # (3 n_r, n_r)
+        C, C_h, used = comp.coefficients(rows)
+        G = comp.G(C, C_h, used)                         # (3 n_r, n_r)
     else:
         Z = S_s_lu.solve(_dense(rows.B.T))
         G = np.asarray(Bh @ Z)
@@ -498,7 +512,7 @@ def _eliminate(model, rows, comp: _Compliance | None, S_s_lu, ops: _SmallOps, g_
     elif mu.shape[1] <= 4:       # a second solve is cheaper than Wᵀ Cᵀ μ for few columns
         x_s = _solve_lu(S_s_lu, g_s - rows.B.T @ mu)
     else:
-        x_s = x0 - comp.apply(C, mu)
+        x_s = x0 - comp.apply(C, used, mu)
     return x_s, x_v
 
 
@@ -514,9 +528,6 @@ def _dense(A) -> np.ndarray:
 
 
 def _solve_lu(lu, b: np.ndarray) -> np.ndarray:
-    if np.iscomplexobj(b):
-        return lu.solve(np.ascontiguousarray(b.real)) + 1j * lu.solve(
-            np.ascontiguousarray(b.imag))
     return lu.solve(b)
 
 
@@ -551,6 +562,11 @@ def integrate(model: CoupledModel, excitation: Excitation, dt: float, n_steps: i
         If the state becomes non-finite (the message gives the step and time) or a matrix
         is singular.
     """
+    with blas_threads():             # many small products per step: one BLAS thread
+        _integrate(model, excitation, dt, n_steps, scheme, record, record_every, progress)
+
+
+def _integrate(model, excitation, dt, n_steps, scheme, record, record_every, progress):
     from modaltsb.solvers.modal import integrate_modal, is_diagonal_modal
     if is_diagonal_modal(model):     # diagonal modal structure: the BLAS-3 fast path
         return integrate_modal(model, excitation, dt, n_steps, scheme, record, record_every,
@@ -587,7 +603,8 @@ def integrate(model: CoupledModel, excitation: Excitation, dt: float, n_steps: i
     _emit(model, record, 0.0, rows0, gam, irr0, u_s, v_s, a_s, u_v, v_v, a_v)
     # cached compliance columns for the physical rail DOFs (sparse structures); a modal
     # structure solves S_s⁻¹ Bᵀ directly (diagonal or small dense blocks)
-    comp = _Compliance(S_lu, model.reader, n_s) if n_s and model.modal is None else None
+    comp = (_Compliance(S_lu, model.reader, n_s, keep_columns=n_col > 4)
+            if n_s and model.modal is None else None)
     for n in range(1, n_steps + 1):
         t1 = n * dt
         tw = t1 - af * dt
@@ -610,18 +627,6 @@ def integrate(model: CoupledModel, excitation: Excitation, dt: float, n_steps: i
             rows_n = rows if af == 0 else model.contact(t1)
             irr_n = irr if af == 0 else _irregularity(model, excitation, t1)
             _emit(model, record, t1, rows_n, gam, irr_n, u_s, v_s, a_s, u_v, v_v, a_v)
-
-
-def _key_x(reader: ContactReader, key: int) -> float:
-    """x of the node of a physical DOF key (for dropping cached columns)."""
-    p = int(np.searchsorted(reader._key_base, key, side="right") - 1)
-    part = reader.structure.parts[p]
-    label = part.component.labels[key - reader._key_base[p]]
-    member, node, _ = label.split(".")
-    m = part.component.members.get(member)
-    if m is None or not hasattr(m, "s"):
-        return np.inf
-    return part.placement.x0 + float(m.s[int(node)])
 
 
 def _emit(model, record, t, rows, gam, irr, u_s, v_s, a_s, u_v, v_v, a_v):

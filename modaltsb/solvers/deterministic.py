@@ -24,7 +24,7 @@ from scipy.interpolate import CubicSpline
 
 from modaltsb.case import Case
 from modaltsb.conventions import SIDES
-from modaltsb.errors import CaseError, ModelError
+from modaltsb.errors import CaseError
 from modaltsb.interaction.contact import ContactReader
 from modaltsb.interaction.irregularity import COMPONENTS, Modulation, rail_map
 from modaltsb.reduction.synthesis import Structure, build_structure

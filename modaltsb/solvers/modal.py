@@ -124,9 +124,7 @@ class _Rows:
         rows = model.reader.at(model.positions(t))
         self.rows = rows
         n_r = model.n_r
-        self.Bh = np.empty((3 * n_r, Phi.shape[1]))
-        for j, A in enumerate((rows.B, rows.B1, rows.B2)):
-            self.Bh[j * n_r:(j + 1) * n_r] = A @ Phi
+        self.Bh = np.ascontiguousarray(rows.Bh @ Phi)          # (3 n_r, n_m)
         self.n_r = n_r
 
     @property
@@ -148,42 +146,13 @@ class _StaticCompliance(_Compliance):
     and the residual H = B K⁻¹ Bᵀ − (B Φ) Λ⁻¹ (B Φ)ᵀ of the contact inputs."""
 
     def __init__(self, K, reader, lam: np.ndarray) -> None:
-        super().__init__(_factor(K), reader, K.shape[0])
-        self._Wt = np.zeros((0, 0))
+        super().__init__(_factor(K), reader, K.shape[0], keep_columns=False)
         self.inv_lam = 1.0 / lam
-        self.R = sp.csc_matrix((self.n_s, 0))          # columns: R_dᵀ of every slot
-
-    def _add(self, keys: np.ndarray) -> None:
-        found = self._new(keys)
-        if found is None:
-            return
-        new, _, R = found
-        W = self.lu.solve(R)
-        base, m = self.n, len(new)
-        self.R = sp.hstack([self.R, sp.csc_matrix(R)]).tocsc()
-        n = base + m
-        if n > self._D.shape[0]:
-            D = np.zeros((2 * n, 2 * n))
-            D[:base, :base] = self._D[:base, :base]
-            self._D = D
-        block = np.asarray(self.R.T @ W)                 # (n, m): R_i K⁻¹ R_jᵀ
-        self._D[:n, base:n] = block
-        self._D[base:n, :n] = block.T
-        self.n = n
-        self._register(new, base)
-
-    def forget(self, x_min: float) -> None:
-        found = self._kept(x_min)
-        if found is None:
-            return
-        kept, idx = found
-        self._D[:len(kept), :len(kept)] = self._D[np.ix_(idx, idx)]
-        self.R = self.R[:, idx].tocsc()
-        self._relabel(kept)
 
     def residual(self, rows: "_Rows") -> tuple[np.ndarray, np.ndarray]:
         """H = B R Bᵀ [m N-1] and H′ = B′ R Bᵀ [N-1] at the rows' positions, (n_r, n_r)."""
-        C, C_h, D = self.restricted(*self.coefficients(rows.rows))
+        C, C_h, used = self.coefficients(rows.rows)
+        D = self.D_used(used)
         n_r = C.shape[0]
         CD = np.asarray(C @ D)
         H = np.asarray(C @ CD.T)

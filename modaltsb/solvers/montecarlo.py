@@ -44,6 +44,7 @@ from modaltsb.solvers.random_common import (
     random_setup,
     static_wheel_loads,
 )
+from modaltsb.threads import resolve_workers
 
 __all__ = ["SampleMoments", "sample_moments", "run_monte_carlo"]
 
@@ -238,7 +239,7 @@ def sample_moments(rsr: RandomSetup, n_samples: int, errors: str = "raise",
     """
     run = rsr.run
     n_t = run.n_steps + 1
-    workers = run.case.analysis.workers
+    workers = resolve_workers(run.case.analysis.workers)
     # every block carries the mean column (its sums are about its own mean) and B samples
     B = max(1, int(block_columns or columns_per_block(run)) - 1)
     B = columns_for_workers(n_samples, B, workers)
@@ -334,7 +335,7 @@ def run_monte_carlo(case: Case, cache: MutableMapping | None = None,
     if a.n_samples < 2:
         raise CaseError(f"analysis.n_samples = {a.n_samples}: Monte Carlo needs at least 2 "
                         "samples for a standard deviation")
-    check_workers(a.workers)
+    check_workers(resolve_workers(a.workers))
     rsr = random_setup(case, cache)
     run = rsr.run
     sm = sample_moments(rsr, a.n_samples, a.errors, progress=progress)

@@ -52,6 +52,7 @@ from modaltsb.solvers.random_common import (
     squared_unit,
     static_wheel_loads,
 )
+from modaltsb.threads import resolve_workers
 
 __all__ = ["PseudoMoments", "pseudo_moments", "run_pem"]
 
@@ -244,7 +245,7 @@ def pseudo_moments(rsr: RandomSetup, outputs: Callable = standard_outputs,
     C, K = rsr.S.shape
     live = [c for c in range(C) if np.any(rsr.T[:, c] != 0.0)]
     cols = np.array([(c, k) for c in live for k in range(K)], dtype=int).reshape(-1, 2)
-    workers = run.case.analysis.workers
+    workers = resolve_workers(run.case.analysis.workers)
     # B pseudo (complex) columns per block: 2 B real columns (+ the mean in block 0)
     B = block_columns or columns_per_block(run)
     B = columns_for_workers(len(cols), max(1, int(B)), workers)
@@ -319,7 +320,7 @@ def run_pem(case: Case, cache: MutableMapping | None = None,
         When the mean P − 3σ_P ≤ 0 (contact loss) or |mean| + 3σ of the lateral wheel-to-rail
         offset exceeds the flange clearance.
     """
-    check_workers(case.analysis.workers)
+    check_workers(resolve_workers(case.analysis.workers))
     rsr = random_setup(case, cache)
     run = rsr.run
     available = available_outputs(run)

@@ -45,8 +45,8 @@ from modaltsb.solvers.deterministic import (
     RESPONSE_ATTRS,
     RESPONSE_DIMS,
     RunSetup,
-    response_dataset,
     profile_excitation,
+    response_dataset,
     setup,
     standard_outputs,
 )

@@ -133,14 +133,12 @@ class Member:
         """
         e, xi = self.locate(s)
         L = self.s[e + 1] - self.s[e]
-        coef = np.empty((len(e), 6, 12))
         R = self.rotation
         T = np.kron(np.eye(4), R)
         blk = np.kron(np.eye(2), R.T)     # local point motion -> global
-        for i in range(len(e)):
-            P = beam3d.point_matrix(xi[i], L[i], offset, derivative)[0]
-            coef[i] = blk @ P @ T
-        dofs = np.stack([self.element_dofs(int(k)) for k in e])
+        P = beam3d.point_matrix(xi, L, offset, derivative)            # (n, 6, 12)
+        coef = P if not self.vertical else np.einsum("ab,nbc,cd->nad", blk, P, T)
+        dofs = np.concatenate([self.node_dof[e], self.node_dof[e + 1]], axis=1)
         return dofs, coef
 
 

@@ -127,8 +127,9 @@ def point_matrix(xi: np.ndarray, L: float, offset=(0.0, 0.0, 0.0),
         Local coordinates s/L in [0, 1] (n points).
     L : float or array_like
         Element length [m] (one per point, or one for all).
-    offset : sequence of 3 floats
-        (d_x, d_y, d_z) of the point from the axis [m]; d_x must be 0.
+    offset : array_like, shape (3,) or (n, 3)
+        (d_x, d_y, d_z) of the point(s) from the axis [m], one for all points or one per
+        point; d_x must be 0.
     derivative : {0, 1, 2}
         0: the motion; 1, 2: its first/second derivative with respect to x (used for
         the convective terms of a point moving along the beam).
@@ -140,9 +141,13 @@ def point_matrix(xi: np.ndarray, L: float, offset=(0.0, 0.0, 0.0),
     """
     xi = np.atleast_1d(np.asarray(xi, dtype=float))
     L = np.broadcast_to(np.asarray(L, dtype=float), xi.shape)
-    dx, dy, dz = (float(c) for c in offset)
-    if dx != 0.0:
+    off = np.asarray(offset, dtype=float)
+    if off.shape not in ((3,), (xi.size, 3)):
+        raise ValueError(f"offset of shape {off.shape}: expected (3,) or ({xi.size}, 3)")
+    if np.any(off[..., 0] != 0.0):
         raise ValueError(f"offset = {offset!r}: the x-offset of a beam point must be 0")
+    dy = np.broadcast_to(off[..., 1], xi.shape)[:, None]
+    dz = np.broadcast_to(off[..., 2], xi.shape)[:, None]
     H = hermite(xi, L)                    # (3, n, 4)
     n = xi.size
     P = np.zeros((n, 6, 12))

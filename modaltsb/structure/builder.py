@@ -34,8 +34,16 @@ import numpy as np
 from modaltsb.case import Case
 from modaltsb.conventions import DOF_INDEX
 from modaltsb.errors import ModelError
-from modaltsb.structure.assembly import (DOF_HORIZONTAL, DOF_PIER, Assembler, Component,
-                                         Member, Node, Section, rayleigh)
+from modaltsb.structure.assembly import (
+    DOF_HORIZONTAL,
+    DOF_PIER,
+    Assembler,
+    Component,
+    Member,
+    Node,
+    Section,
+    rayleigh,
+)
 from modaltsb.structure.connectors import add_layer, add_spring
 
 __all__ = ["Levels", "levels", "rail_nodes", "build_span", "build_approach", "build_pier",

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from modaltsb.structure.assembly import Assembler, Member
+from modaltsb.structure.assembly import Assembler
 
 __all__ = ["add_spring", "add_layer", "ROW"]
 
@@ -90,13 +90,22 @@ def add_layer(asm: Assembler, top: tuple, bottom: tuple | None, direction: str,
     if bottom is not None:
         inner = bottom[0].s[(bottom[0].s > breaks[0]) & (bottom[0].s < breaks[-1])]
         breaks = np.unique(np.concatenate([breaks, inner]))
-    for x0, x1 in zip(breaks[:-1], breaks[1:]):
-        L = x1 - x0
-        xs = x0 + (1 + _GAUSS_XI) / 2 * L
-        for x, w in zip(xs, _GAUSS_W * L / 2):
-            ends_b = None if bottom is None else (bottom[0], x, bottom[1])
-            dofs, b_row = _relative_rows(ends_b, (m_top, x, off_top), row)
-            outer = w * np.outer(b_row, b_row)
-            asm.add("K", dofs, k * outer)
-            if c:
-                asm.add("C", dofs, c * outer)
+    # the four Gauss points of an interval lie on one element of each beam, so the
+    # interval's matrix is Σ_g w_g b_gᵀ b_g on one set of DOFs
+    L = np.diff(breaks)
+    xs = (breaks[:-1, None] + (1 + _GAUSS_XI) / 2 * L[:, None]).ravel()
+    ws = (_GAUSS_W * L[:, None] / 2)                                # (n_int, 4)
+    d_top, c_top = m_top.point_rows(xs, off_top)
+    dofs, rows = d_top, c_top[:, row]
+    if bottom is not None:
+        d_bot, c_bot = bottom[0].point_rows(xs, bottom[1])
+        dofs = np.concatenate([d_bot, d_top], axis=1)
+        rows = np.concatenate([-c_bot[:, row], rows], axis=1)
+    n_int, n_e = len(L), dofs.shape[1]
+    rows = rows.reshape(n_int, 4, n_e)
+    mats = np.einsum("ig,igj,igk->ijk", ws, rows, rows)
+    for i in range(n_int):
+        d = dofs[4 * i]
+        asm.add("K", d, k * mats[i])
+        if c:
+            asm.add("C", d, c * mats[i])

@@ -1,0 +1,165 @@
+"""Performance targets of the project (issue 9): target, measured value, ratio.
+
+    python benchmarks/performance.py [--only NAME ...] [--repeat N] [--full]
+
+Every run happens in a fresh child process, so that its peak memory (``ru_maxrss`` of the
+child, from the OS) is its own; wall times are medians over ``--repeat`` runs.  Without
+``--full`` the long targets (the default case's crossing, PEM, Monte Carlo) run over a
+short stretch of the crossing (``analysis.duration``) and the printed time is the setup
+plus the measured cost per step times the steps of the whole crossing, marked
+``(extrapolated)``; with ``--full`` they run whole.  The dgemm rate of this machine (one
+thread, n = 2000) is measured in the same run and printed first.
+
+The numbers are this 2-core machine's; see docs/performance.md for the measured tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import time
+
+_CHILD = r"""
+import json, resource, sys, time
+import modaltsb
+from modaltsb.solvers.deterministic import setup
+spec = json.loads(sys.argv[1])
+case = modaltsb.load_case(overrides=spec["overrides"])
+cache = {}
+t0 = time.perf_counter()
+ds = modaltsb.run(case, cache)
+wall = time.perf_counter() - t0
+full_steps = None
+if spec.get("full_case") is not None:
+    full = modaltsb.load_case(overrides=spec["full_case"])
+    rs = setup(full)
+    full_steps = rs.n_steps
+print(json.dumps({"wall_s": wall, "steps": int(ds.sizes["time"]) - 1,
+                  "full_steps": full_steps,
+                  "coordinates": int(ds.attrs.get("n_structural_coordinates", 0)),
+                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+"""
+
+_DGEMM = r"""
+import time, numpy as np
+from threadpoolctl import threadpool_limits
+with threadpool_limits(1, "blas"):
+    a = np.random.rand(2000, 2000); b = np.random.rand(2000, 2000)
+    a @ b
+    t = time.perf_counter(); a @ b; dt = time.perf_counter() - t
+print(2 * 2000**3 / dt / 1e9)
+"""
+
+#: The default case's random runs on the exact FE model.
+EXACT = {"reduction.method": "none"}
+
+#: The issue's 2-span, one-motor-car PEM.
+TWO_SPAN_PEM = {"bridge.n_spans": 2, "train.cars": ["motor"], "analysis.speed_kmh": 250.0,
+                "analysis.method": "pem", "irregularity.spectrum": "german_high",
+                "irregularity.wavelength_min": 2.0, "irregularity.wavelength_max": 80.0,
+                "approach.length_before": 65.0, "approach.length_after": 65.0}
+
+#: HSLM-A1 over the nine spans: no track, rigid supports, 300 km/h.
+HSLM = {"track.kind": "none", "bridge.supports": "rigid", "train.cars": ["hslm_a1"],
+        "approach.length_before": 0.0, "approach.length_after": 0.0,
+        "analysis.run_in": 0.0, "analysis.speed_kmh": 300.0}
+
+#: name: (overrides, target seconds, target MB or None, extrapolate when not --full)
+TARGETS = {
+    "default deterministic (README main job)": ({}, 60.0, 2048.0, 0.25),
+    "default deterministic, exact FE": (EXACT, 60.0, 2048.0, 0.25),
+    "default PEM, exact FE": ({**EXACT, "analysis.method": "pem"}, 900.0, 4096.0, 0.01),
+    "default Monte Carlo N = 200, exact FE": (
+        {**EXACT, "analysis.method": "monte_carlo"}, 300.0, None, 0.02),
+    "2-span one-motor-car PEM": (TWO_SPAN_PEM, 60.0, None, 0.05),
+    "HSLM-A1 over 9 spans": (HSLM, 1.0, None, 0.0),
+}
+
+
+def _child(overrides: dict, full_case: dict | None = None) -> dict:
+    spec = {"overrides": overrides, "full_case": full_case}
+    out = subprocess.run([sys.executable, "-c", _CHILD, json.dumps(spec)],
+                         capture_output=True, text=True)
+    if out.returncode:
+        raise RuntimeError(out.stderr.strip().splitlines()[-1])
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def measure(name: str, full: bool, repeat: int) -> dict:
+    """Run one target and return its measured row."""
+    overrides, t_target, mb_target, fraction = TARGETS[name]
+    short = dict(overrides)
+    extrapolated = not full and fraction > 0
+    if extrapolated:
+        short["analysis.duration"] = _short_duration(overrides, fraction)
+    runs = [_child(short, overrides if extrapolated else None) for _ in range(repeat)]
+    wall = statistics.median(r["wall_s"] for r in runs)
+    row = dict(runs[0], wall_s=wall, name=name, target_s=t_target, target_mb=mb_target,
+               extrapolated=extrapolated)
+    if extrapolated:
+        # setup once, steps in proportion: a short second run separates the two
+        half = dict(short, **{"analysis.duration": short["analysis.duration"] / 2})
+        h = statistics.median(_child(half)["wall_s"] for _ in range(repeat))
+        per_step = (wall - h) / (runs[0]["steps"] - runs[0]["steps"] // 2)
+        setup_s = max(0.0, wall - per_step * runs[0]["steps"])
+        row["per_step_ms"] = 1e3 * per_step
+        row["setup_s"] = setup_s
+        row["estimate_s"] = setup_s + per_step * runs[0]["full_steps"]
+    return row
+
+
+def _short_duration(overrides: dict, fraction: float) -> float:
+    """``fraction`` of the crossing's duration [s] (at least 20 steps)."""
+    import modaltsb
+    from modaltsb.solvers.deterministic import time_step
+    from modaltsb.vehicle.train import build_train
+    case = modaltsb.load_case(overrides=overrides)
+    dt = time_step(case)
+    if case.analysis.duration > 0:
+        return max(20 * dt, fraction * case.analysis.duration)
+    v = case.analysis.speed_kmh / 3.6
+    train_len = -min(front + b.axle_x.min() for b, front in build_train(case, v))
+    span = case.bridge.n_spans * case.bridge.span_length
+    return max(20 * dt, fraction * (span + case.analysis.run_out + train_len) / v)
+
+
+def main(only=None, repeat: int = 1, full: bool = False) -> list[dict]:
+    """Measure the targets and print one line each; returns the rows."""
+    out = subprocess.run([sys.executable, "-c", _DGEMM], capture_output=True, text=True,
+                         check=True)
+    print(f"dgemm, one thread, n = 2000: {float(out.stdout):.1f} Gflop/s")
+    print(f"{'target':44s} {'target':>9s} {'measured':>12s} {'ratio':>6s}  peak MB  notes")
+    rows = []
+    for name in TARGETS:
+        if only and not any(o.lower() in name.lower() for o in only):
+            continue
+        t0 = time.perf_counter()
+        try:
+            row = measure(name, full, repeat)
+        except RuntimeError as exc:
+            print(f"{name:44s} failed: {exc}")
+            continue
+        value = row.get("estimate_s", row["wall_s"])
+        note = (f"(extrapolated: setup {row['setup_s']:.1f} s + {row['per_step_ms']:.2f} ms "
+                f"x {row['full_steps']} steps)" if row["extrapolated"] else
+                f"({row['steps']} steps, {1e3 * row['wall_s'] / max(row['steps'], 1):.2f} "
+                "ms/step)")
+        ok = value <= row["target_s"] and (row["target_mb"] is None
+                                           or row["peak_rss_mb"] <= row["target_mb"])
+        print(f"{name:44s} {row['target_s']:8.1f}s {value:11.1f}s {value / row['target_s']:6.2f}"
+              f"  {row['peak_rss_mb']:7.0f}  {'met' if ok else 'NOT met'} {note} "
+              f"[{time.perf_counter() - t0:.0f} s]")
+        rows.append(row)
+    return rows
+
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--only", nargs="*", help="run the targets whose name contains these")
+    p.add_argument("--repeat", type=int, default=1)
+    p.add_argument("--full", action="store_true", help="whole crossings, no extrapolation")
+    a = p.parse_args()
+    main(a.only, a.repeat, a.full)

@@ -1,0 +1,137 @@
+"""Factorisations of the structural matrices, solved for many right-hand sides at once.
+
+:func:`factorize` picks the fastest exact factorisation that applies:
+
+- a sparse symmetric positive definite matrix (S = c_m M + c_c C + c_k K of a Newmark or
+  generalized-α step, K and M of the static start): a supernodal Cholesky factor
+  (CHOLMOD with a nested-dissection ordering, from the ``cholespy`` wheel).  On the
+  default FE model (20 616 DOFs) one right-hand side takes 2.9 ms against 10.7 ms for
+  SuperLU, 64 right-hand sides 1.8 ms each against 4.6 ms (docs/performance.md);
+- any other sparse matrix: SuperLU (minimum degree on AᵀA);
+- a dense matrix (a modal structure with full damping): LAPACK LU.
+
+Every factor solves real or complex right-hand sides of shape (n,) or (n, k) with a real
+factor; a complex one is solved as its real and imaginary parts stacked into one
+multi-column solve.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from modaltsb.errors import SolverError
+
+__all__ = ["Factor", "factorize"]
+
+
+class Factor:
+    """A factorised real matrix A with ``solve(b) = A⁻¹ b``.
+
+    Attributes
+    ----------
+    kind : str
+        ``cholesky`` (sparse SPD, CHOLMOD), ``superlu`` (sparse) or ``dense_lu``.
+    n : int
+        Order of A.
+    """
+
+    def __init__(self, kind: str, n: int, solve_real) -> None:
+        self.kind, self.n, self._solve_real = kind, n, solve_real
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        """A⁻¹ b for b of shape (n,) or (n, k), real or complex.
+
+        Parameters
+        ----------
+        b : ndarray
+            Right-hand side(s).
+
+        Returns
+        -------
+        ndarray
+            The solution, of b's shape and dtype kind (float or complex).
+        """
+        b = np.asarray(b)
+        if np.iscomplexobj(b):
+            two = np.concatenate([b.real.reshape(self.n, -1), b.imag.reshape(self.n, -1)], 1)
+            x = self._solve_real(np.ascontiguousarray(two, dtype=float))
+            k = two.shape[1] // 2
+            return (x[:, :k] + 1j * x[:, k:]).reshape(b.shape)
+        x = self._solve_real(np.ascontiguousarray(b.reshape(self.n, -1), dtype=float))
+        return x.reshape(b.shape)
+
+
+def _cholesky(A: sp.spmatrix) -> Factor | None:
+    """CHOLMOD factor of a sparse SPD matrix, or None when it is not positive definite
+    (or cholespy is missing)."""
+    try:
+        from cholespy import CholeskySolverD, MatrixType
+    except ImportError:          # pragma: no cover - a dependency of the package
+        return None
+    n = A.shape[0]
+    csr = sp.csr_matrix(A)
+    csr.sum_duplicates()
+    csr.sort_indices()
+    try:
+        solver = CholeskySolverD(n, csr.indptr.astype(np.int32), csr.indices.astype(np.int32),
+                                 csr.data.astype(float), MatrixType.CSR)
+    except ValueError:           # not positive definite
+        return None
+
+    def solve(b: np.ndarray) -> np.ndarray:
+        x = np.empty_like(b)
+        solver.solve(b[:, 0] if b.shape[1] == 1 else b, x[:, 0] if b.shape[1] == 1 else x)
+        return x
+
+    return Factor("cholesky", n, solve)
+
+
+def _is_symmetric(A: sp.spmatrix) -> bool:
+    d = (A - A.T).tocoo()
+    if d.nnz == 0:
+        return True
+    return float(np.abs(d.data).max()) <= 1e-13 * float(np.abs(A.data).max())
+
+
+def factorize(A, spd: bool | None = None) -> Factor:
+    """Factorise a structural matrix once, for repeated solves.
+
+    Parameters
+    ----------
+    A : scipy.sparse matrix or ndarray, shape (n, n)
+        The matrix (real).
+    spd : bool, optional
+        Whether A is known to be symmetric positive definite (True), known not to be
+        (False), or unknown (None: sparse symmetric matrices are tried with Cholesky first).
+
+    Returns
+    -------
+    Factor
+        The factorisation.
+
+    Raises
+    ------
+    SolverError
+        If A is singular.
+    """
+    if not sp.issparse(A):
+        try:
+            lu = sla.lu_factor(np.asarray(A, dtype=float), check_finite=False)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            raise SolverError(f"structural effective matrix is singular: {exc}") from None
+        if not np.all(np.isfinite(lu[0])) or np.any(np.diag(lu[0]) == 0):
+            raise SolverError("structural effective matrix is singular")
+        return Factor("dense_lu", A.shape[0],
+                      lambda b: sla.lu_solve(lu, b, check_finite=False))
+    if spd is not False and _is_symmetric(A):
+        f = _cholesky(A)
+        if f is not None:
+            return f
+    try:   # minimum degree on AᵀA: the least fill for both the CB and the FE matrices
+        lu = spla.splu(sp.csc_matrix(A), permc_spec="MMD_ATA")
+    except RuntimeError as exc:
+        raise SolverError(f"structural effective matrix is singular: {exc}") from None
+    return Factor("superlu", A.shape[0], lu.solve)

@@ -1,6 +1,8 @@
 """Performance targets of the project (issue 9): target, measured value, ratio.
 
-    python benchmarks/performance.py [--only NAME ...] [--repeat N] [--full]
+    python benchmarks/performance.py [--only KEY ...] [--repeat N] [--full]
+
+KEY: deterministic, deterministic-cb, pem, monte-carlo, two-span-pem, hslm.
 
 Every run happens in a fresh child process, so that its peak memory (``ru_maxrss`` of the
 child, from the OS) is its own; wall times are medians over ``--repeat`` runs.  Without
@@ -67,15 +69,18 @@ HSLM = {"track.kind": "none", "bridge.supports": "rigid", "train.cars": ["hslm_a
         "approach.length_before": 0.0, "approach.length_after": 0.0,
         "analysis.run_in": 0.0, "analysis.speed_kmh": 300.0}
 
-#: name: (overrides, target seconds, target MB or None, extrapolate when not --full)
+#: key: (description, overrides, target seconds, target MB or None, fraction of the
+#: crossing run when not --full; 0: always whole)
 TARGETS = {
-    "default deterministic (README main job)": ({}, 60.0, 2048.0, 0.25),
-    "default deterministic, exact FE": (EXACT, 60.0, 2048.0, 0.25),
-    "default PEM, exact FE": ({**EXACT, "analysis.method": "pem"}, 900.0, 4096.0, 0.01),
-    "default Monte Carlo N = 200, exact FE": (
-        {**EXACT, "analysis.method": "monte_carlo"}, 300.0, None, 0.02),
-    "2-span one-motor-car PEM": (TWO_SPAN_PEM, 60.0, None, 0.05),
-    "HSLM-A1 over 9 spans": (HSLM, 1.0, None, 0.0),
+    "deterministic": ("default deterministic (README main job)", {}, 60.0, 2048.0, 0.25),
+    "deterministic-cb": ("default deterministic, Craig-Bampton 200 Hz + enrichment",
+                         {"reduction.method": "craig_bampton"}, 60.0, 2048.0, 0.02),
+    "pem": ("default PEM, exact FE", {**EXACT, "analysis.method": "pem"}, 900.0, 4096.0,
+            0.01),
+    "monte-carlo": ("default Monte Carlo N = 200, exact FE",
+                    {**EXACT, "analysis.method": "monte_carlo"}, 300.0, None, 0.02),
+    "two-span-pem": ("2-span one-motor-car PEM", TWO_SPAN_PEM, 60.0, None, 0.05),
+    "hslm": ("HSLM-A1 over 9 spans", HSLM, 1.0, None, 0.0),
 }
 
 
@@ -90,7 +95,7 @@ def _child(overrides: dict, full_case: dict | None = None) -> dict:
 
 def measure(name: str, full: bool, repeat: int) -> dict:
     """Run one target and return its measured row."""
-    overrides, t_target, mb_target, fraction = TARGETS[name]
+    _, overrides, t_target, mb_target, fraction = TARGETS[name]
     short = dict(overrides)
     extrapolated = not full and fraction > 0
     if extrapolated:
@@ -130,17 +135,18 @@ def main(only=None, repeat: int = 1, full: bool = False) -> list[dict]:
     """Measure the targets and print one line each; returns the rows."""
     out = subprocess.run([sys.executable, "-c", _DGEMM], capture_output=True, text=True,
                          check=True)
-    print(f"dgemm, one thread, n = 2000: {float(out.stdout):.1f} Gflop/s")
-    print(f"{'target':44s} {'target':>9s} {'measured':>12s} {'ratio':>6s}  peak MB  notes")
+    print(f"dgemm, one thread, n = 2000: {float(out.stdout):.1f} Gflop/s", flush=True)
+    print(f"{'target':56s} {'target':>9s} {'measured':>12s} {'ratio':>6s}  peak MB  notes",
+          flush=True)
     rows = []
     for name in TARGETS:
-        if only and not any(o.lower() in name.lower() for o in only):
+        if only and name not in only:
             continue
         t0 = time.perf_counter()
         try:
             row = measure(name, full, repeat)
         except RuntimeError as exc:
-            print(f"{name:44s} failed: {exc}")
+            print(f"{TARGETS[name][0]:56s} failed: {exc}", flush=True)
             continue
         value = row.get("estimate_s", row["wall_s"])
         note = (f"(extrapolated: setup {row['setup_s']:.1f} s + {row['per_step_ms']:.2f} ms "
@@ -149,16 +155,17 @@ def main(only=None, repeat: int = 1, full: bool = False) -> list[dict]:
                 "ms/step)")
         ok = value <= row["target_s"] and (row["target_mb"] is None
                                            or row["peak_rss_mb"] <= row["target_mb"])
-        print(f"{name:44s} {row['target_s']:8.1f}s {value:11.1f}s {value / row['target_s']:6.2f}"
-              f"  {row['peak_rss_mb']:7.0f}  {'met' if ok else 'NOT met'} {note} "
-              f"[{time.perf_counter() - t0:.0f} s]")
+        print(f"{TARGETS[name][0]:56s} {row['target_s']:8.1f}s {value:11.1f}s "
+              f"{value / row['target_s']:6.2f}  {row['peak_rss_mb']:7.0f}  "
+              f"{'met' if ok else 'NOT met'} {note} "
+              f"[{time.perf_counter() - t0:.0f} s]", flush=True)
         rows.append(row)
     return rows
 
 
 if __name__ == "__main__":
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--only", nargs="*", help="run the targets whose name contains these")
+    p.add_argument("--only", nargs="*", choices=list(TARGETS), help="run these targets")
     p.add_argument("--repeat", type=int, default=1)
     p.add_argument("--full", action="store_true", help="whole crossings, no extrapolation")
     a = p.parse_args()

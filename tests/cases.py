@@ -8,4 +8,7 @@ ONE_SPAN = {
     "approach.segment_length": 10.0, "track.fastener_spacing": 1.25,
     "train.cars": ["trailer"], "analysis.run_in": 1.0, "analysis.speed_kmh": 200.0,
     "analysis.dt": 1e-3,
+    # the Craig-Bampton model explicitly: the tests built on this case compare it with the
+    # unreduced one (the default case runs unreduced, docs/performance.md)
+    "reduction.method": "craig_bampton",
 }

@@ -19,6 +19,7 @@ SMALL = {
     "approach.length_after": 5.0,
     "approach.segment_length": 5.0,
     "track.fastener_spacing": 1.25,
+    "reduction.method": "craig_bampton",     # the reduction tests reduce this case
 }
 
 

@@ -19,7 +19,7 @@ DOCS = Path(__file__).resolve().parents[1] / "docs" / "case-file.md"
 def test_default_case_is_the_paper_bridge():
     case = load_case()
     assert case.bridge.n_spans == 9 and case.bridge.span_length == 32.5
-    assert case.track.kind == "slab" and case.reduction.method == "craig_bampton"
+    assert case.track.kind == "slab" and case.reduction.method == "none"
 
 
 def test_overrides_parse_as_toml_values():

@@ -10,7 +10,7 @@ from modaltsb.cli import main
 from modaltsb.results import open_result
 
 SMALL = ["--set", "bridge.n_spans=1", "--set", "approach.length_before=0",
-         "--set", "approach.length_after=0"]
+         "--set", "approach.length_after=0", "--set", "reduction.method=craig_bampton"]
 
 
 def test_modes_prints_table_and_writes_netcdf(tmp_path, capsys):

@@ -264,6 +264,7 @@ SHORT_SLAB = {
     "approach.length_before": 30.0, "approach.length_after": 10.0,
     "approach.segment_length": 10.0, "track.fastener_spacing": 1.25,
     "train.cars": ["trailer"], "analysis.run_in": 1.0,
+    "reduction.method": "craig_bampton",      # reduced against unreduced below
 }
 _FIELDS = ("u_s", "v_s", "a_s", "u_v", "v_v", "a_v", "r", "r_dot", "r_ddot", "F_r")
 

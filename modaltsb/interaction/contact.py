@@ -142,6 +142,10 @@ class ContactReader:
         self._tables = {name: self._element_table(name) for name in sorted(set(self.member))}
         self._member_id = np.array([sorted(self._tables).index(m) for m in self.member])
         self.key_x = self._node_x()
+        # element DOFs with a structurally nonzero coefficient in each input's row (e.g.
+        # uz, ry for a vertical input on the rail head; never the axial ux)
+        probe = beam3d.point_matrices(np.array([0.3] * self.n_r), 0.7, self.offset)
+        self._touch = np.any(probe[:, np.arange(self.n_r), self.row] != 0.0, axis=0)
         self._direct = all(_is_selection(p.reduced.T) for p in structure.parts)
         if self._direct:
             self._key_col, self._key_val = self._selection_rows()
@@ -317,10 +321,8 @@ class ContactReader:
             keys[sel] = tab["keys"][elem[sel]]
             dofs[sel] = tab["dofs"][elem[sel]]
             part[sel] = tab["part"][elem[sel]]
-        idx = np.arange(n_r)
-        coef = np.empty((3, n_r, 12))
-        for dv in range(3):
-            coef[dv] = beam3d.point_matrix(xi, L, self.offset, dv)[idx, self.row]
+        coef = beam3d.point_matrices(xi, L, self.offset)[:, np.arange(n_r), self.row]
+        keys[~self._touch] = -1               # DOFs this input's row never reads
         coef *= keys >= 0
         if self._direct:
             safe = np.where(keys >= 0, keys, 0)

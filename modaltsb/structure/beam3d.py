@@ -22,6 +22,7 @@ __all__ = [
     "beam_matrices",
     "hermite",
     "point_matrix",
+    "point_matrices",
     "rotation_vertical",
     "transform",
 ]
@@ -148,7 +149,40 @@ def point_matrix(xi: np.ndarray, L: float, offset=(0.0, 0.0, 0.0),
         raise ValueError(f"offset = {offset!r}: the x-offset of a beam point must be 0")
     dy = np.broadcast_to(off[..., 1], xi.shape)[:, None]
     dz = np.broadcast_to(off[..., 2], xi.shape)[:, None]
-    H = hermite(xi, L)                    # (3, n, 4)
+    return _point_matrix(xi, L, dy, dz, derivative, hermite(xi, L))
+
+
+def point_matrices(xi: np.ndarray, L, offset=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """:func:`point_matrix` for derivatives 0, 1 and 2 at once (one Hermite evaluation).
+
+    Parameters
+    ----------
+    xi : array_like
+        Local coordinates s/L in [0, 1] (n points).
+    L : float or array_like
+        Element length [m].
+    offset : array_like, shape (3,) or (n, 3)
+        Offsets of the points from the axis [m] (d_x = 0).
+
+    Returns
+    -------
+    ndarray, shape (3, n, 6, 12)
+        ``point_matrix(xi, L, offset, d)`` for d = 0, 1, 2.
+    """
+    xi = np.atleast_1d(np.asarray(xi, dtype=float))
+    L = np.broadcast_to(np.asarray(L, dtype=float), xi.shape)
+    off = np.asarray(offset, dtype=float)
+    if off.shape not in ((3,), (xi.size, 3)) or np.any(off[..., 0] != 0.0):
+        raise ValueError(f"offset of shape {off.shape}: expected (3,) or ({xi.size}, 3) "
+                         "with a zero x-offset")
+    dy = np.broadcast_to(off[..., 1], xi.shape)[:, None]
+    dz = np.broadcast_to(off[..., 2], xi.shape)[:, None]
+    H = hermite(xi, L)
+    return np.stack([_point_matrix(xi, L, dy, dz, d, H) for d in range(3)])
+
+
+def _point_matrix(xi, L, dy, dz, derivative: int, H: np.ndarray) -> np.ndarray:
+    """Rows (n, 6, 12) of :func:`point_matrix` from the Hermite values H (3, n, 4)."""
     n = xi.size
     P = np.zeros((n, 6, 12))
     if derivative == 0:

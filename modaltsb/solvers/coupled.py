@@ -439,6 +439,12 @@ class _SmallOps:
     SvW: np.ndarray
     Q: np.ndarray
 
+    @property
+    def uncoupled(self) -> bool:
+        """No vehicle DOFs and no rail-side blocks (moving loads): the structure's
+        acceleration needs no contact system, μ = 0."""
+        return self.SvW.shape[0] == 0 and not np.any(self.Q)
+
 
 def _small_ops(model: CoupledModel, cm: float, cc: float, ck: float,
                v_terms: bool = True) -> _SmallOps:
@@ -497,6 +503,8 @@ def _eliminate(model, rows, comp: _Compliance | None, S_s_lu, ops: _SmallOps, g_
     if not model.n_s or rows is None:
         # rigid track: only the vehicle DOFs remain
         return np.zeros((0, g_v.shape[1]), g_v.dtype), _lu_solve(ops.Sv_lu, g_v)
+    if ops.uncoupled:                # moving loads: a_s = S_s⁻¹ g_s, nothing to eliminate
+        return _solve_lu(S_s_lu, g_s), np.zeros((0, g_s.shape[1]), g_s.dtype)
     Bh = rows.Bh
     if comp is not None:
         C, C_h, used = comp.coefficients(rows)

@@ -8,8 +8,10 @@ setup (the coupled model, the system modes, the factorisations) without pickling
 the block index goes to the worker and only the block's sums come back.  The steps done by
 all workers are counted in shared memory so that ``progress`` sees the whole run.
 
-Each worker uses the BLAS threads its environment gives (``OPENBLAS_NUM_THREADS``): with
-several workers set it to 1, or the threads of the workers compete for the cores.
+The workers are forked while this process holds its BLAS libraries to one thread
+(:func:`modaltsb.threads.blas_threads`, so that no BLAS thread pool is busy across the
+fork), and each worker's time loop runs on one BLAS thread (``coupled.integrate``): the
+cores are shared by the workers, not by BLAS threads.  No environment variable is needed.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from typing import Callable
 
 from modaltsb.errors import CaseError
+from modaltsb.threads import blas_threads
 
 __all__ = ["check_workers", "columns_for_workers", "map_blocks"]
 
@@ -131,6 +134,11 @@ def map_blocks(fn: Callable, n_blocks: int, n_steps: int, workers: int = 1,
             take(i, fn(i, step))
         return out
     check_workers(workers)
+    with blas_threads(1):
+        return _map_forked(fn, n_blocks, workers, progress, poll_s, total, take, out)
+
+
+def _map_forked(fn, n_blocks, workers, progress, poll_s, total, take, out) -> list:
     ctx = mp.get_context("fork")
     counter = ctx.Value("q", 0)
     with ProcessPoolExecutor(max_workers=min(workers, n_blocks), mp_context=ctx,

@@ -9,8 +9,15 @@ from pathlib import Path
 
 import pytest
 
-from modaltsb.case import (SECTIONS, case_to_toml, load_case, parse_override, parse_value,
-                           reference_markdown, schema)
+from modaltsb.case import (
+    SECTIONS,
+    case_to_toml,
+    load_case,
+    parse_override,
+    parse_value,
+    reference_markdown,
+    schema,
+)
 from modaltsb.errors import CaseError, CaseKeyError, CaseTypeError
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "case-file.md"

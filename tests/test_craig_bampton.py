@@ -8,13 +8,10 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from modaltsb.case import load_case
 from modaltsb.reduction.craig_bampton import reduce_component, split_dofs
 from modaltsb.reduction.synthesis import build_structure
 from modaltsb.structure.assembly import Component
 from modaltsb.structure.builder import build_approach, build_pier, build_span
-
-from conftest import SMALL
 
 
 def _chain():

@@ -43,7 +43,7 @@ def half_sine_exact(t: np.ndarray) -> np.ndarray:
     homogeneous part fitted to u(0) = v(0) = 0; free phase: damped free vibration from
     u(t_d), v(t_d) (Chopra §3.2 and §2.2).
     """
-    m, k, c, z = M_EX, K_EX, C_EX, ZETA_EX
+    m, k, z = M_EX, K_EX, ZETA_EX
     wn = np.sqrt(k / m)
     wd = wn * np.sqrt(1.0 - z * z)
     w = np.pi / TD_EX
@@ -83,7 +83,8 @@ def chopra_incremental(m, c, k, p, dt, beta=0.25, gamma=0.5):
     for i in range(len(p) - 1):
         dp_hat = (p[i + 1] - p[i]) + A * v[i] + B * a[i]
         du = dp_hat / k_hat
-        dv = gamma / (beta * dt) * du - gamma / beta * v[i] + dt * (1.0 - gamma / (2.0 * beta)) * a[i]
+        dv = (gamma / (beta * dt) * du - gamma / beta * v[i]
+              + dt * (1.0 - gamma / (2.0 * beta)) * a[i])
         da = du / (beta * dt * dt) - v[i] / (beta * dt) - a[i] / (2.0 * beta)
         u[i + 1], v[i + 1], a[i + 1] = u[i] + du, v[i] + dv, a[i] + da
     return u, v, a
@@ -441,8 +442,8 @@ def test_shape_errors_name_the_argument():
         integrate_lti(np.eye(2), np.eye(2), np.eye(2), np.zeros((2, 2)), -0.1, 1, np.zeros(2),
                       np.zeros(2))
     with pytest.raises(ValueError, match=r"f\(1\) is complex"):
-        integrate_lti([[1.0]], [[0.0]], [[1.0]], lambda k: np.array([1j * k if k else 0.0]), 0.1, 2, [0.0],
-                      [0.0])
+        integrate_lti([[1.0]], [[0.0]], [[1.0]], lambda k: np.array([1j * k if k else 0.0]),
+                      0.1, 2, [0.0], [0.0])
 
 
 # -- Scheme -------------------------------------------------------------------------------------

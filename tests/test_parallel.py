@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from modaltsb.errors import SolverError
-from modaltsb.solvers.parallel import map_blocks, columns_for_workers
+from modaltsb.solvers.parallel import columns_for_workers, map_blocks
 
 
 def _square_block(i, step):

@@ -344,7 +344,7 @@ def standard_outputs(rs: RunSetup, rec: StepRecord) -> dict[str, np.ndarray]:
     P = np.zeros((n_ax, 2, n_col), rec.F_r.dtype)
     Q = np.zeros((n_ax, 2, n_col), rec.F_r.dtype)
     e = np.zeros((n_ax, 2, n_col), np.result_type(rec.u_v, rec.r))
-    side = np.array([SIDES.index(x) for x in rs.input_side])
+    side = (rs.input_side == SIDES[1]).astype(int)            # SIDES = (left, right)
     z, y = rs.input_dir == "Z", rs.input_dir == "Y"
     P[rs.input_axle[z], side[z]] = -rec.F_r[z]
     Q[rs.input_axle[y], side[y]] = rec.F_r[y]

@@ -7,13 +7,14 @@ import warnings
 
 import numpy as np
 import pytest
-from scipy import special
+from scipy import special, stats
 
 from modaltsb import load_case
 from modaltsb.errors import CaseError, SolverError
 from modaltsb.interaction.irregularity import sample_profiles
 from modaltsb.run import run
 from modaltsb.solvers import montecarlo
+from modaltsb.solvers.deterministic import standard_outputs
 from modaltsb.solvers.montecarlo import sample_moments
 from modaltsb.solvers.pem import run_pem
 from modaltsb.solvers.random_common import random_setup
@@ -163,8 +164,66 @@ def window_ratios(pem, mc, n_windows, psd_factor=1.0):
     return np.concatenate(out)
 
 
+#: Time from which the irregular zone has reached the first wheel (the windows' start).
+T_ACTIVE = 0.03
+
+
+def family_weights(pem) -> dict[str, np.ndarray]:
+    """Per response family, the weights w_e = 1/(n_e Σ_t V_e(t)) (t > T_ACTIVE) over its
+    elements, zero for identically zero elements: Σ_e w_e Σ_t V̂_e(t) is the mean over the
+    family's elements of each element's time-averaged variance ratio, 1 for exact PEM."""
+    t = pem.time.values
+    out = {}
+    for name in COMPARED:
+        vp = pem[f"{name}_std"].values.reshape(-1, t.size) ** 2
+        keep = vp.max(-1) > 1e-6 * np.nanmax(vp)
+        total = np.where(keep, vp[:, t > T_ACTIVE].sum(-1), 1.0)
+        out[name] = np.where(keep, 1.0 / (keep.sum() * total), 0.0)
+    return out
+
+
+def record_family_statistics(monkeypatch, weights: dict) -> dict:
+    """Make run() of a Monte Carlo case also return, per family, every sample's
+    X_j = Σ_e w_e Σ_{t > T_ACTIVE} f_je(t)², f_j = y_j − mean (and the run's Σ_j f²).
+
+    X_j is carried as an extra output whose mean column is 0 and whose sample columns are
+    the running sum, so the package's own per-sample max over time (merged across blocks
+    and worker processes by sample index) is X_j; the extra names are removed before the
+    statistics are formed, so run() returns exactly what it returns without this."""
+    original = montecarlo.sample_moments
+    got: dict = {}
+
+    def sample_moments(rsr, n_samples, errors="raise", **kw):
+        running: dict = {}
+
+        def outputs(run_, rec):
+            out = standard_outputs(run_, rec)
+            if rec.t == 0.0:                                  # a block starts
+                running.clear()
+            for name in COMPARED:
+                f = out[name][..., 1:]
+                f = f.reshape(-1, f.shape[-1])
+                X = running.get(name, np.zeros(f.shape[-1]))
+                if rec.t > T_ACTIVE:
+                    X = X + weights[name] @ np.square(f)
+                running[name] = X
+                out[f"_X_{name}"] = np.concatenate([[0.0], X])
+            return out
+
+        sm = original(rsr, n_samples, errors, outputs=outputs, **kw)
+        for name in COMPARED:
+            got[name] = sm.sample_max.pop(f"_X_{name}")
+            for d in (sm.mean, sm.s1, sm.s2):
+                d.pop(f"_X_{name}")
+        got["moments"] = sm
+        return sm
+
+    monkeypatch.setattr(montecarlo, "sample_moments", sample_moments)
+    return got
+
+
 @pytest.mark.slow
-def test_pem_agrees_with_monte_carlo():
+def test_pem_agrees_with_monte_carlo(monkeypatch):
     """Short case with slab track and bridge, one car, all four components.
 
     For each response element and each of 4 time windows the MCM variance averaged over the
@@ -174,10 +233,24 @@ def test_pem_agrees_with_monte_carlo():
     |V̂_w/V_w − 1| ≤ z √(2/(N − 1)) with the Bonferroni factor z = Φ⁻¹(1 − α/(2m)), m
     comparisons, α = 1 % for the whole set.  The band is not loose: PEM with its PSD
     multiplied by 2 or by 1/2 fails it.
+
+    That band (≈ ±0.39 at N = 200) is wide for one element at one window; a whole family
+    wrong by 30 % would pass it.  So each response family is also compared as a whole:
+    R = mean_j X_j with X_j = Σ_e w_e Σ_t f_je(t)² (family_weights), fluctuations about the
+    exact (γ = 1) mean.  The samples are independent, so X_j are i.i.d. with E X_j = 1 when
+    PEM's variance is the sampled process's (the spectral representation on PEM's grid
+    has exactly PEM's variance), and R − 1 lies within t_{N−1} · s_X/√N of 0, s_X the
+    samples' own standard deviation of X (Bonferroni over the 12 families, α = 1 %), the
+    quantiles shifted by the Cornish–Fisher term (z² − 1)γ/6 for the skewness γ = γ_X/√N
+    of a mean of squares.  The band follows from each family's own scatter: ±0.07 for the
+    wheel forces, up to ±0.28 for the girder and slab, whose response over the short bridge
+    holds few independent cycles.  PEM with any one family's variance scaled by 1.5 or 1/1.5
+    fails its family.
     """
     with warnings.catch_warnings():
         warnings.simplefilter("error")         # mean P − 3σ_P stays > 0: linear model valid
         pem = run_pem(load_case(overrides={**SHORT, "analysis.method": "pem"}))
+        got = record_family_statistics(monkeypatch, family_weights(pem))
         mc = run(load_case(overrides={**SHORT, "analysis.method": "monte_carlo"}))
     N = mc.attrs["n_samples"] - mc.attrs["n_failed"]
     assert N == 200
@@ -192,6 +265,26 @@ def test_pem_agrees_with_monte_carlo():
         assert np.mean(np.abs(wrong - 1) > band) > 0.9, factor
     # the time-averaged agreement is much tighter than the band (report-level check)
     assert abs(np.median(ratio) - 1) < 0.05
+
+    # ---- per response family
+    weights = family_weights(pem)
+    t = mc.time.values
+    sm = got["moments"]
+    q = stats.t.ppf(1 - 0.01 / (2 * len(COMPARED)), N - 1)
+    for name in COMPARED:
+        X = got[name]
+        assert X.shape == (N,) and np.all(X > 0)
+        # the recorded samples are the run's: Σ_j X_j = Σ_e w_e Σ_t Σ_j f_je² of its sums
+        s2 = sm.s2[name].reshape(-1, t.size)[:, t > T_ACTIVE].sum(-1)
+        assert X.sum() == pytest.approx(weights[name] @ s2, rel=1e-10), name
+        R = X.mean()
+        se = X.std(ddof=1) / math.sqrt(N)
+        gamma = stats.skew(X) / math.sqrt(N)                 # skewness of the mean
+        hi = se * (q + (q * q - 1) * gamma / 6)
+        lo = se * (q - (q * q - 1) * gamma / 6)
+        assert -lo <= R - 1 <= hi, (name, R, -lo, hi)
+        for factor in (1.5, 1 / 1.5):     # PEM's V of one family × factor: X, s_X / factor
+            assert not (-lo / factor <= R / factor - 1 <= hi / factor), (name, factor)
 
 
 @pytest.mark.slow

@@ -4,11 +4,12 @@ import pickle
 
 import numpy as np
 import pytest
-from cases import ONE_SPAN
 
 import modaltsb
 from modaltsb.cache import DiskCache
 from modaltsb.cli import main
+
+from cases import ONE_SPAN
 
 TINY = {
     **ONE_SPAN, "analysis.duration": 0.02,

@@ -4,13 +4,14 @@ import dataclasses
 
 import numpy as np
 import pytest
-from cases import ONE_SPAN
 
 import modaltsb
 from modaltsb.solvers.coupled import Excitation, integrate
 from modaltsb.solvers.deterministic import setup
 from modaltsb.solvers.modal import integrate_modal, is_diagonal_modal
 from modaltsb.solvers.newmark import Scheme
+
+from cases import ONE_SPAN
 
 TINY = {
     **ONE_SPAN, "analysis.duration": 0.05, "reduction.cutoff_hz": 200.0,

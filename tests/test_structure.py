@@ -5,7 +5,6 @@ import math
 import numpy as np
 import pytest
 import scipy.linalg as sla
-from conftest import SMALL
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -13,6 +12,8 @@ from modaltsb.case import load_case
 from modaltsb.modes import modes
 from modaltsb.reduction.synthesis import build_structure
 from modaltsb.structure.builder import build_span, rail_nodes
+
+from conftest import SMALL
 
 
 def _ss_frequency(n, L, EI, m):

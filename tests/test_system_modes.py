@@ -7,13 +7,14 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 import scipy.sparse as sp
-from cases import ONE_SPAN
 
 import modaltsb
 import modaltsb.reduction.system_modes as sm
 from modaltsb.errors import SolverError
 from modaltsb.reduction.synthesis import build_structure
 from modaltsb.reduction.system_modes import count_below, inertia, system_modes
+
+from cases import ONE_SPAN
 
 TINY = {**ONE_SPAN, "analysis.duration": 0.08, "reduction.cutoff_hz": 200.0}
 NAMES = ("girder_disp_z", "rail_disp_z", "wheel_force_z", "wheel_force_y", "carbody_acc_z")

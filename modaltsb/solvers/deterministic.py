@@ -30,8 +30,9 @@ from modaltsb.interaction.irregularity import COMPONENTS, Modulation, rail_map
 from modaltsb.reduction.synthesis import Structure, build_structure
 from modaltsb.reduction.system_modes import system_modes
 from modaltsb.results import global_attrs
-from modaltsb.solvers.coupled import CoupledModel, Excitation, StepRecord, integrate
+from modaltsb.solvers.coupled import integrate
 from modaltsb.solvers.newmark import Scheme
+from modaltsb.solvers.system import CoupledModel, Excitation, StepRecord
 from modaltsb.vehicle.stability import check_speed
 from modaltsb.vehicle.train import VehicleBlock, build_train
 

@@ -55,24 +55,24 @@ import scipy.sparse as sp
 from scipy.linalg.blas import daxpy, dgemm
 
 from modaltsb.errors import SolverError
-from modaltsb.solvers.coupled import (
+from modaltsb.solvers.compliance import Compliance
+from modaltsb.solvers.factor import factorize
+from modaltsb.solvers.newmark import Scheme
+from modaltsb.solvers.system import (
     CoupledModel,
     Excitation,
     StepRecord,
-    _check_finite,
-    _Compliance,
-    _contact_solve,
-    _factor,
-    _irregularity,
-    _predict,
-    _predictor_coefficients,
-    _rail_force,
-    _small_ops,
-    _step_irregularity,
-    _total_inputs,
-    _vehicle_terms,
+    check_finite,
+    contact_solve,
+    irregularity,
+    predict,
+    predictor_coefficients,
+    rail_force,
+    small_ops,
+    step_irregularity,
+    total_inputs,
+    vehicle_terms,
 )
-from modaltsb.solvers.newmark import Scheme
 
 __all__ = ["is_diagonal_modal", "integrate_modal"]
 
@@ -141,12 +141,12 @@ class _Rows:
         return Pu[:n], Pu[n:2 * n], Pu[2 * n:], Pv[:n], Pv[n:], Pa
 
 
-class _StaticCompliance(_Compliance):
+class _StaticCompliance(Compliance):
     """Static compliance D[d, e] = R_d K⁻¹ R_eᵀ of the touched rail DOFs (no columns kept)
     and the residual H = B K⁻¹ Bᵀ − (B Φ) Λ⁻¹ (B Φ)ᵀ of the contact inputs."""
 
     def __init__(self, K, reader, lam: np.ndarray) -> None:
-        super().__init__(_factor(K), reader, K.shape[0], keep_columns=False)
+        super().__init__(factorize(K), reader, K.shape[0], keep_columns=False)
         self.inv_lam = 1.0 / lam
 
     def residual(self, rows: "_Rows") -> tuple[np.ndarray, np.ndarray]:
@@ -168,9 +168,9 @@ def _vehicle_side(model, gam, irr, kin, wa, a_v, uw_v, vw_v, re_corr=None):
     """F_r and g_v of the residual from the rail products ``kin``
     (``re_corr`` is added to the elastic rail velocity only)."""
     Bu, B1u, B2u, Bv, B1v, Ba = kin
-    ru, rv, ra = _total_inputs(model.speed, Bu, B1u, B2u, Bv, B1v, wa * Ba, irr)
+    ru, rv, ra = total_inputs(model.speed, Bu, B1u, B2u, Bv, B1v, wa * Ba, irr)
     re = Bv if re_corr is None else Bv + re_corr
-    return _vehicle_terms(model, gam, ra, rv, re, ru, wa, 1.0, 1.0, a_v, vw_v, uw_v)
+    return vehicle_terms(model, gam, ra, rv, re, ru, wa, 1.0, 1.0, a_v, vw_v, uw_v)
 
 
 def _solve(model, rows: _Rows, s, ops, gam, irr, wa, u, v, a, u_v, v_v, a_v, h, res=None):
@@ -197,7 +197,7 @@ def _solve(model, rows: _Rows, s, ops, gam, irr, wa, u, v, a, u_v, v_v, a_v, h, 
         n = model.n_r
         G[:n] += H / ck
         p0[:n] += (H @ F_r - res[0]) / ck
-    mu, x_v = _contact_solve(model, ops, G, p0, g_v)
+    mu, x_v = contact_solve(model, ops, G, p0, g_v)
     f = F_r - mu
     _gemm_acc(Z, f, h)
     return h, x_v, p0 - G @ mu, kin, f
@@ -257,7 +257,7 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
     n_s, n_v, n_r = model.n_s, model.n_v, model.n_r
     # the contact rows gather rows of Φ every step: C order (a copy if it came otherwise)
     Phi = np.ascontiguousarray(model.modal.Phi)
-    irr0 = _irregularity(model, excitation, 0.0)
+    irr0 = irregularity(model, excitation, 0.0)
     dtype = np.result_type(float, *irr0)
     rows = _Rows(model, 0.0, Phi)
     zs = np.zeros((n_s, n_col), dtype)
@@ -265,7 +265,7 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
     zr = np.zeros((n_r, n_col), dtype)
     stat = _StaticCompliance(K_res, model.reader, lam) if K_res is not None else None
     # static equilibrium (K, no convective terms), then the initial accelerations (M)
-    ops_k = _small_ops(model, 0.0, 0.0, 1.0, False)
+    ops_k = small_ops(model, 0.0, 0.0, 1.0, False)
     H0, H1 = (None, None) if stat is None else stat.residual(rows)
     res = None if stat is None else (zr, zr, H0, 1.0, None)
     u_s, u_v, _, _, F0 = _solve(model, rows, lam, ops_k, gam, irr0, 0.0, zs, zs, zs, zv, zv,
@@ -276,7 +276,7 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
         y = H0 @ F0
         re_y = -model.speed * (H1 @ F0)
         yd = -re_y
-    ops_m = _small_ops(model, 1.0, 0.0, 0.0)
+    ops_m = small_ops(model, 1.0, 0.0, 0.0)
     v_s, v_v = np.zeros_like(zs), zv.copy()
     res = None if stat is None else (y, yd, None, 1.0, re_y)
     a_s, a_v, p, kin, _ = _solve(model, rows, m, ops_m, gam, irr0, 0.0, u_s, v_s, zs, u_v,
@@ -284,10 +284,10 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
     F_prev = F0
     _emit_from(model, record, 0.0, rows, gam, irr0, u_s, v_s, a_s, u_v, v_v, a_v, y, yd, ydd,
                re_y)
-    ops = _small_ops(model, cm, cc, ck)
+    ops = small_ops(model, cm, cc, ck)
     s = cm * m + cc * c + ck * lam
     bdt2, gdt = beta * dt * dt, gamma_n * dt
-    c_uv, c_ua, c_va = _predictor_coefficients(dt, scheme)
+    c_uv, c_ua, c_va = predictor_coefficients(dt, scheme)
     c_u, c_v, c_a = (-(lam / s))[:, None], (-(c / s))[:, None], (-(am * m / s))[:, None]
     # the modal states are updated in place: a scratch array and the buffer of the next
     # acceleration (swapped with a_s every step), so that no state-sized array is allocated
@@ -295,23 +295,23 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
     for n in range(1, n_steps + 1):
         t1 = n * dt
         rows = _Rows(model, t1 - af * dt, Phi)
-        irr = _step_irregularity(model, excitation, t1, dt, af)
+        irr = step_irregularity(model, excitation, t1, dt, af)
         if af:
-            up_s, vp_s, uw_s, vw_s = _predict(u_s, v_s, a_s, dt, scheme)
+            up_s, vp_s, uw_s, vw_s = predict(u_s, v_s, a_s, dt, scheme)
         else:       # Newmark: the predictors in place of u_s, v_s (the records are made)
             _axpy(c_uv, v_s, u_s)
             _axpy(c_ua, a_s, u_s)
             _axpy(c_va, a_s, v_s)
             up_s = uw_s = u_s
             vp_s = vw_s = v_s
-        up_v, vp_v, uw_v, vw_v = _predict(u_v, v_v, a_v, dt, scheme)
+        up_v, vp_v, uw_v, vw_v = predict(u_v, v_v, a_v, dt, scheme)
         np.multiply(uw_s, c_u, out=h)              # S⁻¹ (−α_m M a − C̃ v_w − Λ u_w)
         h += np.multiply(vw_s, c_v, out=work)
         if am:
             h += np.multiply(a_s, c_a, out=work)
         res = None
         if stat is not None:
-            y_p, yd_p = _predict(y, yd, ydd, dt, scheme)[:2]
+            y_p, yd_p = predict(y, yd, ydd, dt, scheme)[:2]
             H, H1 = stat.residual(rows)
             res = (y_p, yd_p, H, ck, -model.speed * (H1 @ F_prev))
         x_s, x_v, p, kin, F1 = _solve(model, rows, s, ops, gam, irr, am, uw_s, vw_s, a_s,
@@ -329,12 +329,12 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
         h = a_s                     # the old acceleration's buffer takes the next h
         u_s, v_s, a_s = up_s, vp_s, x_s
         u_v, v_v, a_v = up_v + bdt2 * x_v, vp_v + gdt * x_v, x_v
-        _check_finite(model, n, t1, x_s, x_v)
+        check_finite(model, n, t1, x_s, x_v)
         if progress is not None:
             progress(n, n_steps)
         if n % record_every == 0:
             if af:
-                irr_n = _irregularity(model, excitation, t1)
+                irr_n = irregularity(model, excitation, t1)
                 _emit_from(model, record, t1, _Rows(model, t1, Phi), gam, irr_n, u_s, v_s, a_s,
                            u_v, v_v, a_v, y, yd, ydd, re_y)
             else:   # the step's rows: kinematics of u = u_p + βΔt² a from the products
@@ -353,8 +353,8 @@ def _emit_from(model, record, t, rows: _Rows, gam, irr, u_s, v_s, a_s, u_v, v_v,
 
 
 def _record(model, record, t, kin, gam, irr, u_s, v_s, a_s, u_v, v_v, a_v, re_corr=None):
-    r, r_dot, r_ddot = _total_inputs(model.speed, *kin, irr)
+    r, r_dot, r_ddot = total_inputs(model.speed, *kin, irr)
     Bv = kin[3]
     re_dot = Bv if re_corr is None else Bv + re_corr
-    F_r = _rail_force(model, gam, u_v, v_v, a_v, r, r_dot, r_ddot, re_dot)
+    F_r = rail_force(model, gam, u_v, v_v, a_v, r, r_dot, r_ddot, re_dot)
     record(StepRecord(t, u_s, v_s, a_s, u_v, v_v, a_v, r, r_dot, r_ddot, F_r))

@@ -29,7 +29,7 @@ from modaltsb.case import Case
 from modaltsb.errors import CaseError, SolverError
 from modaltsb.interaction.irregularity import sample_profiles
 from modaltsb.results import global_attrs
-from modaltsb.solvers.coupled import Excitation, StepRecord, integrate
+from modaltsb.solvers.coupled import integrate
 from modaltsb.solvers.deterministic import standard_outputs
 from modaltsb.solvers.parallel import check_workers, columns_for_workers, map_blocks
 from modaltsb.solvers.random_common import (
@@ -44,6 +44,7 @@ from modaltsb.solvers.random_common import (
     random_setup,
     static_wheel_loads,
 )
+from modaltsb.solvers.system import Excitation, StepRecord
 from modaltsb.threads import resolve_workers
 
 __all__ = ["SampleMoments", "sample_moments", "run_monte_carlo"]

@@ -32,7 +32,7 @@ import xarray as xr
 from modaltsb.case import Case
 from modaltsb.interaction.irregularity import pseudo_excitation
 from modaltsb.results import global_attrs
-from modaltsb.solvers.coupled import Excitation, StepRecord, integrate
+from modaltsb.solvers.coupled import integrate
 from modaltsb.solvers.deterministic import RESPONSE_ATTRS, standard_outputs
 from modaltsb.solvers.parallel import check_workers, columns_for_workers, map_blocks
 from modaltsb.solvers.random_common import (
@@ -52,6 +52,7 @@ from modaltsb.solvers.random_common import (
     squared_unit,
     static_wheel_loads,
 )
+from modaltsb.solvers.system import Excitation, StepRecord
 from modaltsb.threads import resolve_workers
 
 __all__ = ["PseudoMoments", "pseudo_moments", "run_pem"]

@@ -40,7 +40,6 @@ from modaltsb.interaction.irregularity import (
     spectrum,
     wavenumber_grid,
 )
-from modaltsb.solvers.coupled import StepRecord
 from modaltsb.solvers.deterministic import (
     RESPONSE_ATTRS,
     RESPONSE_DIMS,
@@ -50,6 +49,7 @@ from modaltsb.solvers.deterministic import (
     setup,
     standard_outputs,
 )
+from modaltsb.solvers.system import StepRecord
 
 __all__ = [
     "RandomSetup",

@@ -1,0 +1,530 @@
+"""The coupled train–structure system and the algebra every stepper shares.
+
+:class:`CoupledModel` (structure + train in the form of :mod:`modaltsb.solvers.coupled`'s
+docstring), :class:`Excitation` (what drives the columns) and :class:`StepRecord` (the state
+handed to the output callback), plus the pieces that do not depend on how the structure is
+represented: the irregularity inputs, the Newmark predictors, the vehicle side of the
+residual, the time-invariant vehicle blocks of the contact system and its solve.  The
+steppers (:mod:`~modaltsb.solvers.coupled` for a sparse or dense structure,
+:mod:`~modaltsb.solvers.modal` for diagonal system modes) import from here and never
+from each other, except for the one dispatch in :func:`modaltsb.solvers.coupled.integrate`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from modaltsb.errors import SolverError
+from modaltsb.interaction.contact import ContactReader, ContactRows
+from modaltsb.solvers.newmark import Scheme
+
+__all__ = ["CoupledModel", "Excitation", "StepRecord", "SmallOps", "small_ops",
+           "contact_solve", "lu_solve", "irregularity", "step_irregularity",
+           "total_inputs", "predict", "predictor_coefficients", "check_finite",
+           "rail_force", "vehicle_terms", "weighted", "is_complex"]
+
+
+@dataclass(frozen=True, eq=False)
+class CoupledModel:
+    """Structure + train in the form of the module docstring.
+
+    Attributes
+    ----------
+    M_s, C_s, K_s : sparse (n_s, n_s)
+        Structural matrices (n_s = 0 for rigid track).
+    M_v, C_v, K_v : ndarray (n_v, n_v)
+        Block-diagonal vehicle matrices.
+    M_qr, C_qr, C_qe, K_qr : ndarray (n_v, n_r)
+    M_rq, C_rq, K_rq : ndarray (n_r, n_v)
+    M_rr, C_rr, C_re, K_rr : ndarray (n_r, n_r)
+    f_q : ndarray (n_v,); f_r : ndarray (n_r,)
+        Weight on the vehicle DOFs and passed to the rails [N].
+    x0 : ndarray (n_r,)
+        Position of each rail input at t = 0 [m].
+    speed : float
+        Train speed v [m s-1].
+    reader : ContactReader or None
+        Contact rows on the structure (None for rigid track).
+    modal : ModalStructure or None
+        When given, q_s are the system-modal coordinates η (q = Φ η) and M_s, C_s, K_s
+        are the modal matrices.
+    """
+
+    M_s: object
+    C_s: object
+    K_s: object
+    M_v: np.ndarray
+    C_v: np.ndarray
+    K_v: np.ndarray
+    M_qr: np.ndarray
+    C_qr: np.ndarray
+    C_qe: np.ndarray
+    K_qr: np.ndarray
+    M_rq: np.ndarray
+    C_rq: np.ndarray
+    K_rq: np.ndarray
+    M_rr: np.ndarray
+    C_rr: np.ndarray
+    C_re: np.ndarray
+    K_rr: np.ndarray
+    f_q: np.ndarray
+    f_r: np.ndarray
+    x0: np.ndarray
+    speed: float
+    reader: ContactReader | None
+    modal: object = None
+
+    @property
+    def n_s(self) -> int:
+        return 0 if self.M_s is None else self.M_s.shape[0]
+
+    @property
+    def n_v(self) -> int:
+        return self.M_v.shape[0]
+
+    @property
+    def n_r(self) -> int:
+        return len(self.x0)
+
+    def positions(self, t: float) -> np.ndarray:
+        """x of every rail input at time t [m]."""
+        return self.x0 + self.speed * t
+
+    def contact(self, t: float) -> ContactRows | None:
+        """Contact rows at time t (None on rigid track); in modal coordinates B Φ when the
+        structure is modal."""
+        if self.reader is None:
+            return None
+        rows = self.reader.at(self.positions(t))
+        if self.modal is None:
+            return rows
+        return ContactRows(sp.csr_matrix(np.asarray(rows.Bh @ self.modal.Phi)), rows.keys,
+                           rows.coef, rows.x)
+
+
+@dataclass(frozen=True)
+class Excitation:
+    """What drives the columns.
+
+    Attributes
+    ----------
+    gravity : ndarray (n_col,)
+        γ of each column (1: the train's weight acts, 0: not).
+    irregularity : callable or None
+        ``irregularity(x) -> (r, dr/dx, d²r/dx²)``, each (n_r, n_col), the rail irregularity
+        at the inputs' positions x (n_r,) [m, -, m-1]; None for perfect track.
+    """
+
+    gravity: np.ndarray
+    irregularity: Callable | None = None
+
+    @property
+    def n_col(self) -> int:
+        return len(self.gravity)
+
+
+@dataclass
+class StepRecord:
+    """State handed to the output callback at every stored time.
+
+    The arrays may be the integrator's working state, updated in place after the callback
+    returns (the modal fast path does so): a callback that keeps them must copy them."""
+
+    t: float
+    u_s: np.ndarray
+    v_s: np.ndarray
+    a_s: np.ndarray
+    u_v: np.ndarray
+    v_v: np.ndarray
+    a_v: np.ndarray
+    r: np.ndarray
+    r_dot: np.ndarray
+    r_ddot: np.ndarray
+    F_r: np.ndarray
+
+
+def irregularity(model: CoupledModel, exc: Excitation, t: float):
+    """Irregularity inputs (r, ṙ, r̈) of every column at time t.
+
+    Parameters
+    ----------
+    model : CoupledModel
+        The coupled system (input positions, speed).
+    exc : Excitation
+        The columns' excitation.
+    t : float
+        Time [s].
+
+    Returns
+    -------
+    tuple of ndarray, each (n_r, n_col)
+        r [m], ṙ = v dr/dx [m s-1], r̈ = v² d²r/dx² [m s-2] (zeros for perfect track).
+    """
+    v = model.speed
+    shape = (model.n_r, exc.n_col)
+    if exc.irregularity is None:
+        z = np.zeros(shape)
+        return z, z, z
+    r, r1, r2 = exc.irregularity(model.positions(t))
+    return r, v * r1, v * v * r2
+
+
+def total_inputs(v, Bu, B1u, B2u, Bv, B1v, Ba, irr):
+    """Total r, ṙ, r̈ at the inputs from the rail products and the irregularity.
+
+    Parameters
+    ----------
+    v : float
+        Speed [m s-1].
+    Bu, B1u, B2u, Bv, B1v, Ba : ndarray or float
+        B u, B′u, B″u, B v, B′v, B a of the structural state.
+    irr : tuple of ndarray
+        Irregularity (r, ṙ, r̈) at the inputs.
+
+    Returns
+    -------
+    tuple of ndarray
+        r [m], ṙ [m s-1], r̈ [m s-2] at the inputs.
+    """
+    r_irr, rd_irr, rdd_irr = irr
+    return (Bu + r_irr, Bv + v * B1u + rd_irr,
+            Ba + 2 * v * B1v + v * v * B2u + rdd_irr)
+
+
+def step_irregularity(model: CoupledModel, exc: Excitation, t1: float, dt: float,
+                       af: float):
+    """Irregularity inputs of the step to t1, weighted as the loads in newmark.py:
+    (1 − α_f) f_{n+1} + α_f f_n.
+
+    Parameters
+    ----------
+    model : CoupledModel
+        The coupled system.
+    exc : Excitation
+        The columns' excitation.
+    t1 : float
+        End of the step [s].
+    dt : float
+        Time step [s].
+    af : float
+        α_f of the scheme [1].
+
+    Returns
+    -------
+    tuple of ndarray
+        Weighted (r, ṙ, r̈), each (n_r, n_col).
+    """
+    irr = irregularity(model, exc, t1)
+    if af:
+        irr_old = irregularity(model, exc, t1 - dt)
+        irr = tuple((1 - af) * b + af * a for a, b in zip(irr_old, irr))
+    return irr
+
+
+def predictor_coefficients(dt: float, scheme: Scheme) -> tuple[float, float, float]:
+    """(c_uv, c_ua, c_va) of the Newmark predictors u_p = u + c_uv v + c_ua a and
+    v_p = v + c_va a (newmark.py's convention).
+
+    Parameters
+    ----------
+    dt : float
+        Time step [s].
+    scheme : Scheme
+        The integration scheme.
+
+    Returns
+    -------
+    tuple of float
+        c_uv [s], c_ua [s²], c_va [s].
+    """
+    return dt, dt * dt * (0.5 - scheme.beta), dt * (1 - scheme.gamma)
+
+
+def predict(u, v, a, dt: float, scheme: Scheme):
+    """Newmark predictors u_p, v_p (newmark.py's convention) and the α_f-weighted states
+    u_w = α_f u + (1 − α_f) u_p, v_w likewise (the predictors themselves when α_f = 0).
+
+    Parameters
+    ----------
+    u, v, a : ndarray
+        Displacement, velocity and acceleration at t_n.
+    dt : float
+        Time step [s].
+    scheme : Scheme
+        The integration scheme.
+
+    Returns
+    -------
+    tuple of ndarray
+        (u_p, v_p, u_w, v_w).
+    """
+    af = scheme.alpha_f
+    c_uv, c_ua, c_va = predictor_coefficients(dt, scheme)
+    up = u + c_uv * v + c_ua * a
+    vp = v + c_va * a
+    if not af:
+        return up, vp, up, vp
+    return up, vp, af * u + (1 - af) * up, af * v + (1 - af) * vp
+
+
+def check_finite(model: CoupledModel, n: int, t1: float, *states: np.ndarray) -> None:
+    """Raise SolverError when a state of step n (at t1 [s]) holds a non-finite entry.
+
+    One pass per state: its sum is finite unless an entry is not (or the sum overflows,
+    then every entry is checked).
+
+    Parameters
+    ----------
+    model : CoupledModel
+        The coupled system (for the leading input's position in the message).
+    n : int
+        Step number.
+    t1 : float
+        Time of the step [s].
+    *states : ndarray
+        The states to check.
+
+    Raises
+    ------
+    SolverError
+        With the step, the time and the leading input's position.
+    """
+    for x in states:
+        if not (np.isfinite(np.sum(x)) or np.all(np.isfinite(x))):
+            raise SolverError(f"non-finite state at step {n}, t = {t1:.5f} s (the leading "
+                              f"input at x = {model.positions(t1).max():.3f} m)")
+
+
+def rail_force(model, gamma, u_v, v_v, a_v, r, r_dot, r_ddot, re_dot):
+    """F_r: force of the vehicles on the rails along +z/+y at each input [N].
+
+    Parameters
+    ----------
+    model : CoupledModel
+        The coupled system (vehicle blocks).
+    gamma : ndarray (n_col,)
+        Gravity weight of each column.
+    u_v, v_v, a_v : ndarray (n_v, n_col)
+        Vehicle displacement, velocity, acceleration.
+    r, r_dot, r_ddot : ndarray (n_r, n_col)
+        Total rail inputs and their rates.
+    re_dot : ndarray (n_r, n_col)
+        Elastic rail velocity ṙ_e = B q̇_s.
+
+    Returns
+    -------
+    ndarray (n_r, n_col)
+        F_r [N].
+    """
+    return (np.outer(model.f_r, gamma) - model.M_rq @ a_v - model.M_rr @ r_ddot
+            - model.C_rq @ v_v - model.C_rr @ r_dot - model.C_re @ re_dot
+            - model.K_rq @ u_v - model.K_rr @ r)
+
+
+def vehicle_terms(model, gamma, ra, rv, re, ru, wa, wv, wu, a_v, v_v, u_v):
+    """F_r = f_r γ − ρ (the force on the rails) and g_v of the residual.
+
+    Parameters
+    ----------
+    model : CoupledModel
+        The coupled system.
+    gamma : ndarray (n_col,)
+        Gravity weight of each column.
+    ra, rv, re, ru : ndarray (n_r, n_col)
+        The inputs' r̈, ṙ, ṙ_e, r (already weighted).
+    wa, wv, wu : float
+        Weights of the vehicle's acceleration, velocity and displacement products.
+    a_v, v_v, u_v : ndarray (n_v, n_col)
+        Vehicle states.
+
+    Returns
+    -------
+    F_r : ndarray (n_r, n_col)
+        Force on the rails [N].
+    g_v : ndarray (n_v, n_col)
+        Vehicle part of the residual [N].
+    """
+    rho = (model.M_rr @ ra + model.C_rr @ rv + model.C_re @ re + model.K_rr @ ru
+           + weighted(wv, model.C_rq, v_v) + weighted(wu, model.K_rq, u_v))
+    g_v = (np.outer(model.f_q, gamma) - weighted(wv, model.C_v, v_v)
+           - weighted(wu, model.K_v, u_v) - model.M_qr @ ra - model.C_qr @ rv
+           - model.C_qe @ re - model.K_qr @ ru)
+    if wa:                     # α_m = 0 (Newmark): the accelerations carry no weight
+        rho += wa * (model.M_rq @ a_v)
+        g_v -= wa * (model.M_v @ a_v)
+    return np.outer(model.f_r, gamma) - rho, g_v
+
+
+def weighted(w: float, A, x: np.ndarray):
+    """w A x, or 0 without forming A x when w = 0.
+
+    Parameters
+    ----------
+    w : float
+        Weight.
+    A : matrix
+        Sparse or dense operator.
+    x : ndarray
+        Operand.
+
+    Returns
+    -------
+    ndarray or float
+        w A x, or 0.0.
+    """
+    return w * (A @ x) if w else 0.0
+
+
+@dataclass(frozen=True)
+class SmallOps:
+    """Time-invariant blocks of cm M + cc C + ck K of the coupled system (module docstring):
+    X, Y on the rail side, W and S_v on the vehicle side, S_v⁻¹ W, and
+    Q = X − Y S_v⁻¹ W (the contact system is I + Q G)."""
+
+    X: np.ndarray
+    Y: np.ndarray
+    W: np.ndarray
+    Sv_lu: object
+    SvW: np.ndarray
+    Q: np.ndarray
+
+    @property
+    def uncoupled(self) -> bool:
+        """No vehicle DOFs and no rail-side blocks (moving loads): the structure's
+        acceleration needs no contact system, μ = 0."""
+        return self.SvW.shape[0] == 0 and not np.any(self.Q)
+
+
+def small_ops(model: CoupledModel, cm: float, cc: float, ck: float,
+               v_terms: bool = True) -> SmallOps:
+    """The time-invariant vehicle-side blocks of c_m M + c_c C + c_k K.
+
+    Parameters
+    ----------
+    model : CoupledModel
+        The coupled system.
+    cm, cc, ck : float
+        Weights of M [1], C [s], K [s²].
+    v_terms : bool
+        Include the convective (speed) terms (False for the static start).
+
+    Returns
+    -------
+    SmallOps
+        X, Y, W, the LU of S_v, S_v⁻¹ W and Q = X − Y S_v⁻¹ W.
+
+    Raises
+    ------
+    SolverError
+        If the vehicle effective matrix is singular.
+    """
+    v = model.speed if v_terms else 0.0
+    S_v = cm * model.M_v + cc * model.C_v + ck * model.K_v
+    W = np.hstack([cm * model.M_qr + cc * (model.C_qr + model.C_qe) + ck * model.K_qr,
+                   cc * 2 * v * model.M_qr + ck * v * model.C_qr, ck * v * v * model.M_qr])
+    X = np.hstack([cm * model.M_rr + cc * (model.C_rr + model.C_re) + ck * model.K_rr,
+                   cc * 2 * v * model.M_rr + ck * v * model.C_rr, ck * v * v * model.M_rr])
+    Y = cm * model.M_rq + cc * model.C_rq + ck * model.K_rq
+    Sv_lu, SvW = None, np.zeros((0, W.shape[1]))
+    if model.n_v:
+        try:
+            Sv_lu = sla.lu_factor(S_v, check_finite=False)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            raise SolverError(f"vehicle effective matrix is singular: {exc}") from None
+        if not np.all(np.isfinite(Sv_lu[0])) or np.any(np.diag(Sv_lu[0]) == 0):
+            raise SolverError("vehicle effective matrix is singular")
+        SvW = sla.lu_solve(Sv_lu, W, check_finite=False)
+    return SmallOps(X, Y, W, Sv_lu, SvW, X - Y @ SvW if model.n_v else X)
+
+
+def lu_solve(lu, b: np.ndarray) -> np.ndarray:
+    """Dense LU solve for real or complex right-hand sides with a real factor.
+
+    Parameters
+    ----------
+    lu : tuple
+        ``scipy.linalg.lu_factor`` of a real matrix.
+    b : ndarray
+        Right-hand side(s), real or complex.
+
+    Returns
+    -------
+    ndarray
+        The solution.
+    """
+    if np.iscomplexobj(b):
+        re, im = np.ascontiguousarray(b.real), np.ascontiguousarray(b.imag)
+        return sla.lu_solve(lu, re, check_finite=False) + 1j * sla.lu_solve(
+            lu, im, check_finite=False)
+    return sla.lu_solve(lu, b, check_finite=False)
+
+
+def contact_solve(model, ops, G, p0, g_v):
+    """μ and x_v of the contact system (I + Q G) μ = Q p0 + Y S_v⁻¹ g_v.
+
+    Parameters
+    ----------
+    model : CoupledModel
+        The coupled system.
+    ops : SmallOps
+        Its time-invariant blocks.
+    G : ndarray (3 n_r, n_r)
+        [B; B'; B''] S_s⁻¹ Bᵀ at this step.
+    p0 : ndarray (3 n_r, n_col)
+        [B; B'; B''] S_s⁻¹ g_s.
+    g_v : ndarray (n_v, n_col)
+        Vehicle residual.
+
+    Returns
+    -------
+    mu : ndarray (n_r, n_col)
+        The contact unknowns [N].
+    x_v : ndarray (n_v, n_col)
+        Vehicle accelerations.
+
+    Raises
+    ------
+    SolverError
+        If the contact system is singular.
+    """
+    n_r, n_v = model.n_r, model.n_v
+    A = ops.Q @ G
+    A[np.diag_indices(n_r)] += 1.0
+    rhs = ops.Q @ p0
+    Svg = None
+    if n_v:
+        Svg = lu_solve(ops.Sv_lu, g_v)
+        rhs = rhs + ops.Y @ Svg
+    try:
+        lu = sla.lu_factor(A, check_finite=False)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise SolverError(f"coupled contact system is singular: {exc}") from None
+    mu = lu_solve(lu, rhs)
+    x_v = (Svg - ops.SvW @ (p0 - G @ mu)) if n_v else np.zeros((0, p0.shape[1]), p0.dtype)
+    return mu, x_v
+
+
+def is_complex(model: CoupledModel, excitation: Excitation) -> bool:
+    """Whether the excitation's columns are complex (PEM pseudo-excitations).
+
+    Parameters
+    ----------
+    model : CoupledModel
+        The coupled system.
+    excitation : Excitation
+        The columns' excitation.
+
+    Returns
+    -------
+    bool
+        True for complex columns.
+    """
+    if excitation.irregularity is None:
+        return False
+    probe = excitation.irregularity(model.positions(0.0))[0]
+    return np.iscomplexobj(probe)

@@ -50,6 +50,9 @@ class Compliance:
         self._D = np.zeros((64, 64))
         self.R = sp.csc_matrix((n_s, 0))                       # column j: R_dᵀ of slot j
         self.n = 0
+        self._group = None        # group of each input (inputs that read one element)
+        self._layout = None       # slot of each layout position (-1: absent DOF)
+        self._Dw = None           # D on the layout
 
     def _add(self, keys: np.ndarray, x: np.ndarray | None = None) -> None:
         """Cache the DOFs of ``keys`` not cached yet, and those of the next ``ahead`` metres
@@ -85,29 +88,58 @@ class Compliance:
         self.n = n
 
     def coefficients(self, rows: ContactRows):
-        """(C, C_h, used): B = C R and [B; B'; B''] = C_h R on the cached slots ``used``
-        that the rows touch (sparse, columns in the order of ``used``)."""
+        """(C, C_h, layout): B = C R and [B; B'; B''] = C_h R on the slots of ``layout``.
+
+        The inputs that read one element (the vertical and lateral input of a wheel) form
+        a group, fixed for the run; group g owns positions 12 g … 12 g + 11 of the layout,
+        the slots of its element's 12 DOFs (-1: absent).  The columns of C and C_h are
+        layout positions, and :meth:`D_used` keeps D on the layout from step to step,
+        gathering only the rows of the groups whose element changed."""
         self._add(rows.keys, rows.x)
         keys = rows.keys
-        ok = keys >= 0
-        slots = self.slot_of[np.where(ok, keys, 0)]
-        used = np.unique(slots[ok])
         n_r, k = keys.shape
-        if not used.size:                 # every input off the structure
-            return sp.csr_matrix((n_r, 0)), sp.csr_matrix((3 * n_r, 0)), used
-        pos = np.where(ok, np.searchsorted(used, slots), 0)
-        data = np.where(ok, rows.coef, 0.0)
+        if self._group is None:
+            ident = np.stack([self.reader._member_id.astype(float), rows.x], 1)
+            _, self._group = np.unique(ident, axis=0, return_inverse=True)
+            self._group = self._group.reshape(-1)
+            n_g = int(self._group.max()) + 1
+            self._layout = -2 * np.ones(k * n_g, dtype=int)
+            self._Dw = np.zeros((k * n_g, k * n_g))
+        n_g = len(self._layout) // k
+        gk = -np.ones((n_g, k), dtype=int)
+        np.maximum.at(gk, self._group, keys)                    # the element's keys
+        layout = np.where(gk >= 0, self.slot_of[np.maximum(gk, 0)], -1).reshape(-1)
+        self._refresh(layout)
+        pos = (k * self._group)[:, None] + np.arange(k)
+        data = np.where(keys >= 0, rows.coef, 0.0)
         ptr = np.arange(0, 3 * n_r * k + 1, k)
         C_h = sp.csr_matrix((data.reshape(-1), np.tile(pos, (3, 1)).reshape(-1), ptr),
-                            shape=(3 * n_r, len(used)))
+                            shape=(3 * n_r, len(layout)))
         C = sp.csr_matrix((data[0].reshape(-1), pos.reshape(-1), ptr[:n_r + 1]),
-                          shape=(n_r, len(used)))
-        return C, C_h, used
+                          shape=(n_r, len(layout)))
+        return C, C_h, layout
+
+    def _refresh(self, layout: np.ndarray) -> None:
+        """Update D on the layout: the rows and columns of the groups whose slots changed."""
+        k = 12
+        changed = np.any((layout != self._layout).reshape(-1, k), axis=1)
+        if not changed.any():
+            return
+        P = np.flatnonzero(np.repeat(changed, k))
+        cap = self._D.shape[1]
+        lay = np.maximum(layout, 0)
+        rows = self._D.reshape(-1).take(lay[P][:, None] * cap + lay[None, :])
+        rows *= (layout[P] >= 0)[:, None] & (layout >= 0)[None, :]
+        self._Dw[P, :] = rows
+        self._Dw[:, P] = rows.T                                 # D is symmetric
+        self._layout = layout
 
     def D_used(self, used: np.ndarray) -> np.ndarray:
-        """D on the slots ``used``, (n_used, n_used) (one flat gather)."""
-        cap = self._D.shape[1]
-        return self._D.reshape(-1).take(used[:, None] * cap + used[None, :])
+        """D on the layout ``used`` of the last :meth:`coefficients` call [m N-1 or the
+        compliance of S], (n_layout, n_layout); rows and columns of absent DOFs are zero."""
+        if self._layout is None or not np.array_equal(used, self._layout):
+            raise ValueError("D_used takes the layout of the last coefficients() call")
+        return self._Dw
 
     def G(self, C, C_h, used) -> np.ndarray:
         """[B; B'; B''] S⁻¹ Bᵀ = C_h D Cᵀ, shape (3 n_r, n_r)."""
@@ -116,8 +148,8 @@ class Compliance:
 
     def apply(self, C, used, mu: np.ndarray) -> np.ndarray:
         """S⁻¹ Bᵀ μ = Wᵀ (Cᵀ μ), shape (n_s, n_col)."""
-        c = np.asarray(C.T @ mu)                               # (n_used, n_col)
-        W = self._Wt[used]
+        c = np.asarray(C.T @ mu)                               # (n_layout, n_col)
+        W = self._Wt[np.maximum(used, 0)]         # absent DOFs carry zero coefficients
         if np.iscomplexobj(c):
             return W.T @ c.real + 1j * (W.T @ c.imag)
         return W.T @ c
@@ -136,6 +168,8 @@ class Compliance:
             self._Wt[:m] = self._Wt[idx]
         self.R = self.R[:, idx]
         self.slot_of[self.keys[~keep]] = -1
+        if self._layout is not None:
+            self._layout = np.full_like(self._layout, -2)      # slots relabelled: refresh
         self.keys = self.keys[idx]
         self.slot_of[self.keys] = np.arange(m)
         self.n = m

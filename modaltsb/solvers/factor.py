@@ -17,6 +17,8 @@ multi-column solve.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
@@ -119,7 +121,9 @@ def factorize(A, spd: bool | None = None) -> Factor:
     """
     if not sp.issparse(A):
         try:
-            lu = sla.lu_factor(np.asarray(A, dtype=float), check_finite=False)
+            with warnings.catch_warnings():      # a zero pivot is reported just below
+                warnings.simplefilter("ignore", sla.LinAlgWarning)
+                lu = sla.lu_factor(np.asarray(A, dtype=float), check_finite=False)
         except (ValueError, np.linalg.LinAlgError) as exc:
             raise SolverError(f"structural effective matrix is singular: {exc}") from None
         if not np.all(np.isfinite(lu[0])) or np.any(np.diag(lu[0]) == 0):

@@ -1,0 +1,70 @@
+"""Factorisations (solvers/factor.py) and the package's BLAS threads and workers (threads.py)."""
+
+import sys
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from threadpoolctl import threadpool_info
+
+from modaltsb.errors import SolverError
+from modaltsb.solvers.factor import factorize
+from modaltsb.threads import blas_threads, default_workers, machine_cores, resolve_workers
+
+
+def _spd(n=60, seed=0):
+    """A sparse SPD matrix: a beam-like banded stiffness plus a diagonal mass."""
+    rng = np.random.default_rng(seed)
+    main = 2.0 + rng.random(n)
+    off = -0.9 * np.ones(n - 1)
+    A = sp.diags([off, main, off], [-1, 0, 1]) + sp.diags(rng.random(n - 3) * 0.1, 3)
+    return sp.csr_matrix(A + A.T)
+
+
+def test_cholesky_solves_real_and_complex_columns_like_a_dense_solve():
+    A = _spd()
+    f = factorize(A)
+    assert f.kind == "cholesky"
+    rng = np.random.default_rng(1)
+    dense = A.toarray()
+    for b in (rng.random(60), rng.random((60, 5)),
+              rng.random((60, 3)) + 1j * rng.random((60, 3))):
+        x = f.solve(b)
+        assert x.shape == b.shape and np.iscomplexobj(x) == np.iscomplexobj(b)
+        ref = np.linalg.solve(dense, b)
+        assert np.abs(x - ref).max() <= 1e-12 * np.abs(ref).max()
+
+
+def test_indefinite_and_unsymmetric_fall_back_to_superlu_and_dense_to_lu():
+    A = _spd()
+    shift = sp.identity(60) * 3.5                    # indefinite: some pivots negative
+    for M, kind in ((A - shift, "superlu"), (A + sp.diags(np.ones(59), 1), "superlu")):
+        f = factorize(M)
+        assert f.kind == kind
+        b = np.arange(60.0)
+        assert np.abs(M @ f.solve(b) - b).max() <= 1e-9 * np.abs(b).max()
+    f = factorize(A.toarray())
+    assert f.kind == "dense_lu"
+    assert np.allclose(A @ f.solve(np.ones(60)), np.ones(60), atol=1e-12)
+
+
+def test_singular_matrix_is_a_solver_error():
+    with pytest.raises(SolverError, match="singular"):
+        factorize(sp.csr_matrix(np.diag([1.0, 0.0, 2.0])), spd=False)
+    with pytest.raises(SolverError, match="singular"):
+        factorize(np.zeros((3, 3)))
+
+
+def test_blas_threads_limits_inside_and_restores_after():
+    before = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+    with blas_threads(1):
+        inside = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+        assert inside and all(n == 1 for n in inside)
+    after = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+    assert after == before
+
+
+def test_workers_zero_means_the_cores_on_linux():
+    assert resolve_workers(3) == 3
+    expected = machine_cores() if sys.platform.startswith("linux") else 1
+    assert default_workers() == expected == resolve_workers(0)

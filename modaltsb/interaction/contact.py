@@ -21,6 +21,7 @@ input with their coefficients, so that a solver can also combine cached per-DOF 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -64,38 +65,33 @@ class ContactRows:
     def n_r(self) -> int:
         return self.keys.shape[0]
 
-    @property
+    @cached_property
     def B(self) -> sp.csr_matrix:
         """Rows of r_e = B q, shape (n_r, n_q)."""
-        return self._part(0)
+        return self._rows(0, 1)
 
-    @property
+    @cached_property
     def B1(self) -> sp.csr_matrix:
         """Rows of dr_e/dx = B' q."""
-        return self._part(1)
+        return self._rows(1, 1)
 
-    @property
+    @cached_property
     def B2(self) -> sp.csr_matrix:
         """Rows of d²r_e/dx² = B'' q."""
-        return self._part(2)
+        return self._rows(2, 1)
 
-    @property
+    @cached_property
     def B01(self) -> sp.csr_matrix:
         """[B; B'], shape (2 n_r, n_q)."""
-        return self._part(0, 2)
+        return self._rows(0, 2)
 
-    def _part(self, dv: int, n_blocks: int = 1) -> sp.csr_matrix:
-        """Rows of derivatives dv … dv + n_blocks − 1 (views of Bh's arrays, cached)."""
-        cache = self.__dict__.setdefault("_parts", {})
-        if (dv, n_blocks) not in cache:
-            n = self.n_r
-            A = self.Bh
-            lo, hi = A.indptr[dv * n], A.indptr[(dv + n_blocks) * n]
-            cache[dv, n_blocks] = sp.csr_matrix(
-                (A.data[lo:hi], A.indices[lo:hi],
-                 A.indptr[dv * n:(dv + n_blocks) * n + 1] - lo),
-                shape=(n * n_blocks, A.shape[1]))
-        return cache[dv, n_blocks]
+    def _rows(self, dv: int, n_blocks: int) -> sp.csr_matrix:
+        """Rows of derivatives dv … dv + n_blocks − 1 (views of Bh's arrays)."""
+        n, A = self.n_r, self.Bh
+        lo, hi = A.indptr[dv * n], A.indptr[(dv + n_blocks) * n]
+        return sp.csr_matrix((A.data[lo:hi], A.indices[lo:hi],
+                              A.indptr[dv * n:(dv + n_blocks) * n + 1] - lo),
+                             shape=(n * n_blocks, A.shape[1]))
 
 
 class ContactReader:
@@ -138,9 +134,9 @@ class ContactReader:
         self._key_base = np.cumsum([0] + [p.component.n_dofs for p in structure.parts])
         self.n_keys = int(self._key_base[-1])
         self._rows_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self._ranges = {}
-        self._tables = {name: self._element_table(name) for name in sorted(set(self.member))}
-        self._member_id = np.array([sorted(self._tables).index(m) for m in self.member])
+        names = sorted(set(self.member))
+        self._tables = [self._element_table(name) for name in names]   # by member id
+        self._member_id = np.array([names.index(m) for m in self.member])
         self.key_x = self._node_x()
         # element DOFs with a structurally nonzero coefficient in each input's row (e.g.
         # uz, ry for a vertical input on the rail head; never the axial ux)
@@ -154,7 +150,6 @@ class ContactReader:
     def _element_table(self, name: str) -> dict:
         """Elements of member ``name`` over every (non-pier) part, sorted by x."""
         x0, L, part, elem = [], [], [], []
-        ranges = []
         for k, p in enumerate(self.structure.parts):
             if name not in p.component.members or p.placement.kind == "pier":
                 continue
@@ -167,9 +162,6 @@ class ContactReader:
             L.append(np.diff(m.s))
             part.append(np.full(ne, k))
             elem.append(np.arange(ne))
-            ranges.append((p.placement.x0, p.placement.x0 + p.component.length, k))
-        ranges.sort()
-        self._ranges[name] = np.array(ranges)
         x0, L = np.concatenate(x0), np.concatenate(L)
         part, elem = np.concatenate(part), np.concatenate(elem)
         order = np.argsort(x0, kind="stable")
@@ -219,8 +211,8 @@ class ContactReader:
     # ------------------------------------------------------------------ geometry
     def extent(self) -> tuple[float, float]:
         """x range [m] covered by the members the inputs read."""
-        lo = min(r[0, 0] for r in self._ranges.values())
-        hi = max(r[-1, 1] for r in self._ranges.values())
+        lo = min(tab["x0"][0] for tab in self._tables)
+        hi = max(tab["x_end"] for tab in self._tables)
         return float(lo), float(hi)
 
     def check_positions(self, x: np.ndarray, t: float) -> None:
@@ -242,7 +234,7 @@ class ContactReader:
         elem = -np.ones(self.n_r, dtype=int)
         xi = np.zeros(self.n_r)
         L = np.ones(self.n_r)
-        for j, (name, tab) in enumerate(sorted(self._tables.items())):
+        for j, tab in enumerate(self._tables):
             sel = np.flatnonzero(self._member_id == j)
             xs = x[sel]
             e = np.clip(np.searchsorted(tab["x0"], xs, side="right") - 1, 0, len(tab["x0"]) - 1)
@@ -257,10 +249,8 @@ class ContactReader:
         """Keys of the element DOFs that the inputs touch while each moves from x_lo to
         x_hi [m] (unique, sorted)."""
         out = []
-        for j, (name, tab) in enumerate(sorted(self._tables.items())):
+        for j, tab in enumerate(self._tables):
             sel = self._member_id == j
-            if not np.any(sel):
-                continue
             lo = np.searchsorted(tab["x0"], x_lo[sel], side="right") - 1
             hi = np.searchsorted(tab["x0"], x_hi[sel], side="right") - 1
             lo, hi = np.clip(lo, 0, None), np.clip(hi, -1, len(tab["x0"]) - 1)
@@ -316,7 +306,7 @@ class ContactReader:
         keys = -np.ones((n_r, 12), dtype=int)
         dofs = -np.ones((n_r, 12), dtype=int)
         part = -np.ones(n_r, dtype=int)
-        for j, tab in enumerate(self._tables[n] for n in sorted(self._tables)):
+        for j, tab in enumerate(self._tables):
             sel = on & (self._member_id == j)
             keys[sel] = tab["keys"][elem[sel]]
             dofs[sel] = tab["dofs"][elem[sel]]

@@ -14,6 +14,9 @@ from modaltsb.interaction.contact import ContactReader, ContactRows
 
 __all__ = ["Compliance"]
 
+#: Element DOFs of a contact row (two nodes × six).
+_K = 12
+
 
 class Compliance:
     """Compliance of the rail DOFs that the wheels touch, for one factorised S.
@@ -53,6 +56,7 @@ class Compliance:
         self._group = None        # group of each input (inputs that read one element)
         self._layout = None       # slot of each layout position (-1: absent DOF)
         self._Dw = None           # D on the layout
+        self._pos = self._ptr = None    # layout column and row pointers of C_h (fixed)
 
     def _add(self, keys: np.ndarray, x: np.ndarray | None = None) -> None:
         """Cache the DOFs of ``keys`` not cached yet, and those of the next ``ahead`` metres
@@ -93,39 +97,45 @@ class Compliance:
         The inputs that read one element (the vertical and lateral input of a wheel) form
         a group, fixed for the run; group g owns positions 12 g … 12 g + 11 of the layout,
         the slots of its element's 12 DOFs (-1: absent).  The columns of C and C_h are
-        layout positions, and :meth:`D_used` keeps D on the layout from step to step,
+        layout positions, and :meth:`_refresh` keeps D on the layout from step to step,
         gathering only the rows of the groups whose element changed."""
         self._add(rows.keys, rows.x)
         keys = rows.keys
-        n_r, k = keys.shape
+        n_r = keys.shape[0]
         if self._group is None:
-            ident = np.stack([self.reader._member_id.astype(float), rows.x], 1)
-            _, self._group = np.unique(ident, axis=0, return_inverse=True)
-            self._group = self._group.reshape(-1)
-            n_g = int(self._group.max()) + 1
-            self._layout = -2 * np.ones(k * n_g, dtype=int)
-            self._Dw = np.zeros((k * n_g, k * n_g))
-        n_g = len(self._layout) // k
-        gk = -np.ones((n_g, k), dtype=int)
+            self._groups(rows)
+        n_g = len(self._layout) // _K
+        gk = -np.ones((n_g, _K), dtype=int)
         np.maximum.at(gk, self._group, keys)                    # the element's keys
         layout = np.where(gk >= 0, self.slot_of[np.maximum(gk, 0)], -1).reshape(-1)
         self._refresh(layout)
-        pos = (k * self._group)[:, None] + np.arange(k)
         data = np.where(keys >= 0, rows.coef, 0.0)
-        ptr = np.arange(0, 3 * n_r * k + 1, k)
-        C_h = sp.csr_matrix((data.reshape(-1), np.tile(pos, (3, 1)).reshape(-1), ptr),
+        C_h = sp.csr_matrix((data.reshape(-1), self._pos, self._ptr),
                             shape=(3 * n_r, len(layout)))
-        C = sp.csr_matrix((data[0].reshape(-1), pos.reshape(-1), ptr[:n_r + 1]),
+        C = sp.csr_matrix((data[0].reshape(-1), self._pos[:n_r * _K], self._ptr[:n_r + 1]),
                           shape=(n_r, len(layout)))
         return C, C_h, layout
 
+    def _groups(self, rows: ContactRows) -> None:
+        """Group the inputs that read one element (same member, same position: fixed for
+        the run) and lay out the columns of C and C_h."""
+        ident = np.stack([self.reader._member_id.astype(float), rows.x], 1)
+        _, group = np.unique(ident, axis=0, return_inverse=True)
+        self._group = group.reshape(-1)
+        n_g = int(self._group.max()) + 1
+        self._layout = -2 * np.ones(_K * n_g, dtype=int)        # all groups to refresh
+        self._Dw = np.zeros((_K * n_g, _K * n_g))
+        n_r = len(self._group)
+        pos = (_K * self._group)[:, None] + np.arange(_K)
+        self._pos = np.tile(pos, (3, 1)).reshape(-1)
+        self._ptr = np.arange(0, 3 * n_r * _K + 1, _K)
+
     def _refresh(self, layout: np.ndarray) -> None:
         """Update D on the layout: the rows and columns of the groups whose slots changed."""
-        k = 12
-        changed = np.any((layout != self._layout).reshape(-1, k), axis=1)
+        changed = np.any((layout != self._layout).reshape(-1, _K), axis=1)
         if not changed.any():
             return
-        P = np.flatnonzero(np.repeat(changed, k))
+        P = np.flatnonzero(np.repeat(changed, _K))
         cap = self._D.shape[1]
         lay = np.maximum(layout, 0)
         rows = self._D.reshape(-1).take(lay[P][:, None] * cap + lay[None, :])
@@ -134,16 +144,10 @@ class Compliance:
         self._Dw[:, P] = rows.T                                 # D is symmetric
         self._layout = layout
 
-    def D_used(self, used: np.ndarray) -> np.ndarray:
-        """D on the layout ``used`` of the last :meth:`coefficients` call [m N-1 or the
-        compliance of S], (n_layout, n_layout); rows and columns of absent DOFs are zero."""
-        if self._layout is None or not np.array_equal(used, self._layout):
-            raise ValueError("D_used takes the layout of the last coefficients() call")
-        return self._Dw
-
-    def G(self, C, C_h, used) -> np.ndarray:
-        """[B; B'; B''] S⁻¹ Bᵀ = C_h D Cᵀ, shape (3 n_r, n_r)."""
-        CD = np.asarray(C @ self.D_used(used))                # (n_r, n_used); D symmetric
+    def G(self, C, C_h) -> np.ndarray:
+        """[B; B'; B''] S⁻¹ Bᵀ = C_h D Cᵀ on the layout of the last :meth:`coefficients`
+        call, shape (3 n_r, n_r)."""
+        CD = np.asarray(C @ self._Dw)                          # (n_r, n_layout); D symmetric
         return np.asarray(C_h @ CD.T)
 
     def apply(self, C, used, mu: np.ndarray) -> np.ndarray:

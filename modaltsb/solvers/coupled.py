@@ -65,20 +65,17 @@ from modaltsb.threads import blas_threads
 __all__ = ["CoupledModel", "Excitation", "integrate", "StepRecord"]
 
 
-def _factor(A):
-    """The structural matrix factorised for repeated solves (:mod:`modaltsb.solvers.factor`)."""
-    return factorize(A)
-
-
 def _rho_inputs(model, rows, u_s, v_s, a_s, r_irr, rd_irr, rdd_irr):
     """Total r, ṙ, r̈ and ṙ_e at the inputs from a structural state (and irregularity)."""
     if rows is None:
         z = np.zeros_like(r_irr)
         return r_irr, rd_irr, rdd_irr, z
-    B, B1, B2 = rows.B, rows.B1, rows.B2
-    re_dot = B @ v_s
-    r, r_dot, r_ddot = total_inputs(model.speed, B @ u_s, B1 @ u_s, B2 @ u_s, re_dot,
-                                     B1 @ v_s, B @ a_s, (r_irr, rd_irr, rdd_irr))
+    n = model.n_r
+    Pu = rows.Bh @ u_s                                      # B u, B' u, B'' u
+    Pv = rows.B01 @ v_s                                     # B v, B' v
+    re_dot = Pv[:n]
+    r, r_dot, r_ddot = total_inputs(model.speed, Pu[:n], Pu[n:2 * n], Pu[2 * n:], re_dot,
+                                    Pv[n:], rows.B @ a_s, (r_irr, rd_irr, rdd_irr))
     return r, r_dot, r_ddot, re_dot
 
 
@@ -121,21 +118,21 @@ def _eliminate(model, rows, comp: Compliance | None, S_s_lu, ops: SmallOps, g_s,
         # rigid track: only the vehicle DOFs remain
         return np.zeros((0, g_v.shape[1]), g_v.dtype), lu_solve(ops.Sv_lu, g_v)
     if ops.uncoupled:                # moving loads: a_s = S_s⁻¹ g_s, nothing to eliminate
-        return _solve_lu(S_s_lu, g_s), np.zeros((0, g_s.shape[1]), g_s.dtype)
+        return S_s_lu.solve(g_s), np.zeros((0, g_s.shape[1]), g_s.dtype)
     Bh = rows.Bh
     if comp is not None:
         C, C_h, used = comp.coefficients(rows)
-        G = comp.G(C, C_h, used)                         # (3 n_r, n_r)
+        G = comp.G(C, C_h)                               # (3 n_r, n_r)
     else:
         Z = S_s_lu.solve(_dense(rows.B.T))
         G = np.asarray(Bh @ Z)
-    x0 = _solve_lu(S_s_lu, g_s)
+    x0 = S_s_lu.solve(g_s)
     p0 = Bh @ x0
     mu, x_v = contact_solve(model, ops, G, p0, g_v)
     if comp is None:
         x_s = x0 - Z @ mu
     elif mu.shape[1] <= 4:       # a second solve is cheaper than Wᵀ Cᵀ μ for few columns
-        x_s = _solve_lu(S_s_lu, g_s - rows.B.T @ mu)
+        x_s = S_s_lu.solve(g_s - rows.B.T @ mu)
     else:
         x_s = x0 - comp.apply(C, used, mu)
     return x_s, x_v
@@ -150,10 +147,6 @@ def _combine(cm, M, cc, C, ck, K):
 
 def _dense(A) -> np.ndarray:
     return A.toarray() if sp.issparse(A) else np.asarray(A)
-
-
-def _solve_lu(lu, b: np.ndarray) -> np.ndarray:
-    return lu.solve(b)
 
 
 def integrate(model: CoupledModel, excitation: Excitation, dt: float, n_steps: int,
@@ -208,9 +201,9 @@ def _integrate(model, excitation, dt, n_steps, scheme, record, record_every, pro
     irr0 = irregularity(model, excitation, 0.0)
     # static equilibrium at t = 0 (no velocity, no convective terms)
     if n_s:
-        K_lu = _factor(model.K_s)
-        M_lu = _factor(model.M_s)
-        S_lu = _factor(_combine(cm, model.M_s, cc, model.C_s, ck, model.K_s))
+        K_lu = factorize(model.K_s)
+        M_lu = factorize(model.M_s)
+        S_lu = factorize(_combine(cm, model.M_s, cc, model.C_s, ck, model.K_s))
     else:
         K_lu = M_lu = S_lu = None
     zeros_s = np.zeros((n_s, n_col), dtype)

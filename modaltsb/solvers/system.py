@@ -393,11 +393,9 @@ class SmallOps:
     SvW: np.ndarray
     Q: np.ndarray
 
-    @property
-    def uncoupled(self) -> bool:
-        """No vehicle DOFs and no rail-side blocks (moving loads): the structure's
-        acceleration needs no contact system, μ = 0."""
-        return self.SvW.shape[0] == 0 and not np.any(self.Q)
+    #: No vehicle DOFs and no rail-side blocks (moving loads): the structure's
+    #: acceleration needs no contact system, μ = 0.
+    uncoupled: bool
 
 
 def small_ops(model: CoupledModel, cm: float, cc: float, ck: float,
@@ -439,7 +437,8 @@ def small_ops(model: CoupledModel, cm: float, cc: float, ck: float,
         if not np.all(np.isfinite(Sv_lu[0])) or np.any(np.diag(Sv_lu[0]) == 0):
             raise SolverError("vehicle effective matrix is singular")
         SvW = sla.lu_solve(Sv_lu, W, check_finite=False)
-    return SmallOps(X, Y, W, Sv_lu, SvW, X - Y @ SvW if model.n_v else X)
+    Q = X - Y @ SvW if model.n_v else X
+    return SmallOps(X, Y, W, Sv_lu, SvW, Q, not model.n_v and not np.any(Q))
 
 
 def lu_solve(lu, b: np.ndarray) -> np.ndarray:

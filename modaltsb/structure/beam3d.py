@@ -140,15 +140,7 @@ def point_matrix(xi: np.ndarray, L: float, offset=(0.0, 0.0, 0.0),
     ndarray, shape (n, 6, 12)
         Rows (ux, uy, uz, rx, ry, rz) of the point (or their x-derivatives).
     """
-    xi = np.atleast_1d(np.asarray(xi, dtype=float))
-    L = np.broadcast_to(np.asarray(L, dtype=float), xi.shape)
-    off = np.asarray(offset, dtype=float)
-    if off.shape not in ((3,), (xi.size, 3)):
-        raise ValueError(f"offset of shape {off.shape}: expected (3,) or ({xi.size}, 3)")
-    if np.any(off[..., 0] != 0.0):
-        raise ValueError(f"offset = {offset!r}: the x-offset of a beam point must be 0")
-    dy = np.broadcast_to(off[..., 1], xi.shape)[:, None]
-    dz = np.broadcast_to(off[..., 2], xi.shape)[:, None]
+    xi, L, dy, dz = _points(xi, L, offset)
     return _point_matrix(xi, L, dy, dz, derivative, hermite(xi, L))
 
 
@@ -169,16 +161,23 @@ def point_matrices(xi: np.ndarray, L, offset=(0.0, 0.0, 0.0)) -> np.ndarray:
     ndarray, shape (3, n, 6, 12)
         ``point_matrix(xi, L, offset, d)`` for d = 0, 1, 2.
     """
+    xi, L, dy, dz = _points(xi, L, offset)
+    H = hermite(xi, L)
+    return np.stack([_point_matrix(xi, L, dy, dz, d, H) for d in range(3)])
+
+
+def _points(xi, L, offset):
+    """xi (n,), L (n,) and the offsets dy, dz (n, 1) of points on a beam axis, checked."""
     xi = np.atleast_1d(np.asarray(xi, dtype=float))
     L = np.broadcast_to(np.asarray(L, dtype=float), xi.shape)
     off = np.asarray(offset, dtype=float)
-    if off.shape not in ((3,), (xi.size, 3)) or np.any(off[..., 0] != 0.0):
-        raise ValueError(f"offset of shape {off.shape}: expected (3,) or ({xi.size}, 3) "
-                         "with a zero x-offset")
+    if off.shape not in ((3,), (xi.size, 3)):
+        raise ValueError(f"offset of shape {off.shape}: expected (3,) or ({xi.size}, 3)")
+    if np.any(off[..., 0] != 0.0):
+        raise ValueError(f"offset = {offset!r}: the x-offset of a beam point must be 0")
     dy = np.broadcast_to(off[..., 1], xi.shape)[:, None]
     dz = np.broadcast_to(off[..., 2], xi.shape)[:, None]
-    H = hermite(xi, L)
-    return np.stack([_point_matrix(xi, L, dy, dz, d, H) for d in range(3)])
+    return xi, L, dy, dz
 
 
 def _point_matrix(xi, L, dy, dz, derivative: int, H: np.ndarray) -> np.ndarray:

@@ -8,6 +8,10 @@ mapping backed by a folder: one pickle per entry, named by the SHA-256 of the ke
 deterministic).  Entries are written atomically (a temporary file, then a rename), so an
 interrupted run leaves no half-written entry.  ``modaltsb run --cache DIR`` uses it.
 
+The folder is checked when the cache is made (a :class:`~modaltsb.errors.CaseError` naming
+the path if it is a file, lies under a file, or cannot be written) and created only when
+the first entry is stored, so a run refused before any work leaves nothing on disk.
+
 Pickles execute code when loaded: point the cache only at a folder you trust.
 """
 
@@ -20,7 +24,9 @@ import tempfile
 from collections.abc import MutableMapping
 from pathlib import Path
 
-__all__ = ["DiskCache"]
+from modaltsb.errors import CaseError
+
+__all__ = ["DiskCache", "check_folder"]
 
 
 class DiskCache(MutableMapping):
@@ -29,12 +35,18 @@ class DiskCache(MutableMapping):
     Parameters
     ----------
     folder : str or Path
-        Created if missing.
+        A folder, created (with its parents) when the first entry is stored.
+
+    Raises
+    ------
+    CaseError
+        When ``folder`` is a file (or lies under one) or cannot be written; the message
+        names the path.
     """
 
     def __init__(self, folder) -> None:
         self.folder = Path(folder)
-        self.folder.mkdir(parents=True, exist_ok=True)
+        check_folder(self.folder)
 
     def _path(self, key) -> Path:
         digest = hashlib.sha256(repr(key).encode()).hexdigest()
@@ -52,6 +64,7 @@ class DiskCache(MutableMapping):
         return value
 
     def __setitem__(self, key, value) -> None:
+        self.folder.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=self.folder, suffix=".tmp")
         try:
             with os.fdopen(fd, "wb") as f:
@@ -74,3 +87,28 @@ class DiskCache(MutableMapping):
 
     def __len__(self) -> int:
         return sum(1 for _ in self.folder.glob("*.pkl"))
+
+
+def check_folder(folder) -> None:
+    """Refuse a cache folder that could not hold entries, before any work starts.
+
+    Parameters
+    ----------
+    folder : str or Path
+        The folder (it may not exist yet: then its nearest existing parent is checked).
+
+    Raises
+    ------
+    CaseError
+        Naming the path: a file, under a file, or not writable.
+    """
+    p = Path(folder)
+    where = f"cache folder {str(p)!r}"
+    if p.exists() and not p.is_dir():
+        raise CaseError(f"{where} is a file, not a folder: name a folder (created if missing)")
+    existing = next(q for q in (p, *p.absolute().parents) if q.exists())
+    if not existing.is_dir():
+        raise CaseError(f"{where} lies under {str(existing)!r}, which is a file, not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        what = where if existing == p else f"{where}: its parent {str(existing)!r}"
+        raise CaseError(f"{what} is not writable")

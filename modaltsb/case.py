@@ -8,18 +8,29 @@ reference (``docs/case-file.md``, checked by a test) all come from these declara
 
 Rules (``docs/case-file.md``):
 
-* unknown tables or keys are errors (:class:`~modaltsb.errors.CaseKeyError`);
-* a float key accepts an integer, never a boolean; an integer key accepts only integers;
+* a case file is UTF-8 TOML text (a byte-order mark is skipped) holding at least one key;
+* unknown tables or keys are errors (:class:`~modaltsb.errors.CaseKeyError`) that suggest
+  the nearest allowed name;
+* a float key accepts an integer, never a boolean, and is finite unless it says ``inf``; an
+  integer key accepts only integers;
+* every size key (counts, lengths, speed, frequencies that set the number of elements,
+  modes, columns or time steps) has a finite allowed range;
 * a value outside its range or choices is a :class:`~modaltsb.errors.CaseError` naming
   the dotted key, the value and what is allowed;
 * an override value is parsed as a TOML value (``3``, ``2.5e9``, ``true``, ``"slab"``,
-  ``["trailer", "motor"]``) and falls back to a bare string.
+  ``["trailer", "motor"]``) and falls back to a bare string, unless it opens a TOML list,
+  table or quoted string that does not parse (a TOML syntax error of the override);
+* :func:`ignored_keys` lists the keys a case sets away from their default that its methods
+  do not read (:func:`modaltsb.run.check_case` warns about them with
+  :class:`IgnoredKeyWarning`).
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
+import difflib
+import functools
 import math
 import tomllib
 import typing
@@ -45,12 +56,30 @@ __all__ = [
     "case_to_toml",
     "default_case_text",
     "schema",
+    "allowed_text",
+    "ignored_keys",
+    "CaseWarning",
+    "IgnoredKeyWarning",
+    "ModeCutoffWarning",
 ]
+
+
+class CaseWarning(UserWarning):
+    """A case that runs but probably not as meant (``docs/case-file.md``, Warnings)."""
+
+
+class IgnoredKeyWarning(CaseWarning):
+    """A key set away from its default that the chosen methods do not read."""
+
+
+class ModeCutoffWarning(CaseWarning):
+    """A mode cut-off below the highest frequency the run resolves."""
 
 
 def key(doc: str, unit: str = "1", *, ge: float | None = None, gt: float | None = None,
         le: float | None = None, choices: tuple | None = None, length: int | None = None,
-        auto: bool = False):
+        max_length: int | None = None, auto: bool = False, inf: bool = False,
+        zero: bool = False):
     """Declare one case key (dataclass field metadata).
 
     Parameters
@@ -65,11 +94,19 @@ def key(doc: str, unit: str = "1", *, ge: float | None = None, gt: float | None 
         Allowed values (elementwise for lists).
     length : int, optional
         Required length of a list value.
+    max_length : int, optional
+        Longest list value allowed.
     auto : bool
         Also accept the string ``"auto"`` (the value is then chosen by the program).
+    inf : bool
+        Also accept +inf for a float key (otherwise float values must be finite).
+    zero : bool
+        Also accept 0 beside the range ``ge``/``gt``/``le`` (0 then selects an automatic
+        value).
     """
     return field(metadata=dict(doc=doc, unit=unit, ge=ge, gt=gt, le=le, choices=choices,
-                               length=length, auto=auto))
+                               length=length, max_length=max_length, auto=auto, inf=inf,
+                               zero=zero))
 
 
 # --------------------------------------------------------------------------- sections
@@ -80,7 +117,7 @@ class Track:
     kind: str = key("track model: slab track, none (wheels act on the girder axis), "
                     "rigid (no structure)", "-", choices=("slab", "none", "rigid"))
     fastener_spacing: float = key("fastener spacing; rounded so that a whole number of "
-                                  "fasteners fits each component", "m", gt=0)
+                                  "fasteners fits each component", "m", ge=0.1)
     rail_half_gauge: float = key("half the distance between the rail centrelines (= the "
                                  "contact points of a centred wheelset)", "m", gt=0)
     rail_E: float = key("rail Young's modulus", "Pa", gt=0)
@@ -138,9 +175,10 @@ class Track:
 class Bridge:
     """``[bridge]``: simply supported girders, bearings and piers (MODEL.md §5)."""
 
-    n_spans: int = key("number of simply supported spans", "1", ge=1)
-    span_length: float = key("span length (bearing line to bearing line)", "m", gt=0)
-    girder_elements: int = key("beam elements per girder", "1", ge=1)
+    n_spans: int = key("number of simply supported spans", "1", ge=1, le=100)
+    span_length: float = key("span length (bearing line to bearing line)", "m", gt=0,
+                             le=200)
+    girder_elements: int = key("beam elements per girder", "1", ge=1, le=1000)
     girder_E: float = key("girder Young's modulus", "Pa", gt=0)
     girder_G: float = key("girder shear modulus", "Pa", gt=0)
     girder_I_vertical: float = key("girder second moment of area, vertical bending", "m4",
@@ -168,7 +206,7 @@ class Bridge:
     bearing_damping_y: float = key("lateral damping per bearing", "N s m-1", ge=0)
     pier_height: float = key("pier height, base to bearing level (0: bearings on rigid "
                              "ground); piers stand at the interior bearing lines", "m", ge=0)
-    pier_elements: int = key("beam elements per pier", "1", ge=1)
+    pier_elements: int = key("beam elements per pier", "1", ge=1, le=200)
     pier_E: float = key("pier Young's modulus", "Pa", gt=0)
     pier_I: float = key("pier second moment of area (both bending directions)", "m4", gt=0)
     pier_area: float = key("pier cross-section area (axial stiffness)", "m2", gt=0)
@@ -181,11 +219,11 @@ class Approach:
     """``[approach]``: slab track on a rigid base before and after the bridge."""
 
     length_before: float = key("length of the entry approach (x < 0); rounded up to whole "
-                               "segments", "m", ge=0)
+                               "segments", "m", ge=0, le=5000)
     length_after: float = key("length of the exit approach; rounded up to whole segments",
-                              "m", ge=0)
+                              "m", ge=0, le=5000)
     segment_length: float = key("length of one approach component (identical segments are "
-                                "reduced once)", "m", gt=0)
+                                "reduced once)", "m", ge=1, le=200)
 
 
 @dataclass(frozen=True)
@@ -195,9 +233,9 @@ class Reduction:
     method: str = key("reduction of the substructures", "-",
                       choices=("craig_bampton", "none"))
     cutoff_hz: float = key("keep fixed-interface modes up to this frequency (inf: no limit)",
-                           "Hz", gt=0)
+                           "Hz", gt=0, inf=True)
     n_modes: int = key("keep at most this many fixed-interface modes per component "
-                       "(0: no limit)", "1", ge=0)
+                       "(0: no limit)", "1", ge=0, le=100000)
     enrichment: str = key("enrichment of the basis: rail_static adds the fixed-interface "
                           "static shapes of unit rail loads at the rail nodes", "-",
                           choices=("none", "rail_static"))
@@ -211,7 +249,8 @@ class Reduction:
     system_modes: str = key("time stepping on the assembled structure (none: exact, sparse) "
                             "or on its system modes up to system_cutoff_hz (truncated: fast "
                             "for many columns)", "-", choices=("none", "truncated"))
-    system_cutoff_hz: float = key("keep the system modes up to this frequency", "Hz", gt=0)
+    system_cutoff_hz: float = key("keep the system modes up to this frequency (inf: all)",
+                                  "Hz", gt=0, inf=True)
     system_damping: str = key("damping in system modes: full Φᵀ C Φ (exact within the kept "
                               "modes) or its diagonal (modal damping)", "-",
                               choices=("full", "diagonal"))
@@ -226,8 +265,9 @@ class Train:
     """``[train]``: the cars in running order (MODEL.md §3)."""
 
     cars: list = key("vehicles in running order (car 1 leads): names of [vehicles.<name>] "
-                     "tables or built-ins 'trailer', 'motor', 'hslm_a1' … 'hslm_a10'", "-")
-    gap: float = key("distance between the ends of neighbouring cars", "m", ge=0)
+                     "tables or built-ins 'trailer', 'motor', 'hslm_a1' … 'hslm_a10'", "-",
+                     max_length=50)
+    gap: float = key("distance between the ends of neighbouring cars", "m", ge=0, le=100)
 
 
 @dataclass(frozen=True)
@@ -237,27 +277,32 @@ class Analysis:
     method: str = key("analysis method: the train's weight (and profile) only; the "
                       "pseudo-excitation method; Monte Carlo", "-",
                       choices=("deterministic", "pem", "monte_carlo"))
-    n_samples: int = key("Monte Carlo samples", "1", ge=1)
-    seed: int = key("seed of the Monte Carlo samples (numpy SeedSequence)", "1", ge=0)
+    n_samples: int = key("Monte Carlo samples", "1", ge=1, le=100000)
+    seed: int = key("seed of the Monte Carlo samples (numpy SeedSequence)", "1", ge=0,
+                    le=2**63 - 1)
     errors: str = key("Monte Carlo: a failed sample aborts the run (raise) or is recorded "
                       "(ignore)", "-", choices=("raise", "ignore"))
     block_memory_mb: float = key("PEM and Monte Carlo: memory for the state of one block "
                                  "of columns integrated together (more columns per block: "
-                                 "fewer passes over the crossing)", "MB", gt=0)
+                                 "fewer passes over the crossing)", "MB", gt=0, le=1e6)
     workers: int = key("PEM and Monte Carlo: worker processes that integrate blocks of "
                        "columns at the same time (0: one per core on Linux, else 1; 1: all "
-                       "blocks in this process; > 1 needs the fork start method)", "1", ge=0)
-    speed_kmh: float = key("train speed", "km h-1", gt=0)
+                       "blocks in this process; > 1 needs the fork start method)", "1", ge=0,
+                       le=1024)
+    speed_kmh: float = key("train speed", "km h-1", gt=0, le=1000)
     dt: float = key("time step (0: automatic, steps_per_period steps per period of the "
-                    "highest frequency to resolve)", "s", ge=0)
+                    "highest frequency to resolve); at most a quarter period of that "
+                    "frequency", "s", ge=1e-6, zero=True)
     steps_per_period: int = key("time steps per period of the highest frequency to resolve, "
-                                "for the automatic dt", "1", ge=4)
-    resolve_hz: float = key("highest structural frequency to resolve with the automatic dt "
-                            "(wheel-track P2 band)", "Hz", gt=0)
-    run_in: float = key("the leading axle starts at x = -run_in", "m", ge=0)
+                                "for the automatic dt", "1", ge=4, le=1000)
+    resolve_hz: float = key("highest structural frequency to resolve (wheel-track P2 band): "
+                            "sets the automatic dt and the coarsest dt allowed", "Hz", gt=0,
+                            le=10000)
+    run_in: float = key("the leading axle starts at x = -run_in", "m", ge=0, le=5000)
     run_out: float = key("the run ends when the last axle is run_out past the last bearing "
-                         "line", "m", ge=0)
-    duration: float = key("duration of the run (0: until the run-out is reached)", "s", ge=0)
+                         "line", "m", ge=0, le=5000)
+    duration: float = key("duration of the run (0: until the run-out is reached)", "s", ge=0,
+                          le=3600)
     integrator: str = key("time integrator", "-", choices=("newmark", "generalized_alpha"))
     rho_inf: float = key("spectral radius at infinite frequency of generalized-alpha", "1",
                          ge=0, le=1)
@@ -277,7 +322,7 @@ class Irregularity:
                            choices=("vertical", "alignment", "cross_level", "gauge"))
     wavelength_min: float = key("shortest wavelength of the band", "m", gt=0)
     wavelength_max: float = key("longest wavelength of the band", "m", gt=0)
-    n_wavenumbers: int = key("wavenumbers of the grid", "1", ge=2)
+    n_wavenumbers: int = key("wavenumbers of the grid", "1", ge=2, le=20000)
     grid: str = key("wavenumber grid: log-spaced in wavelength with the spacing capped at "
                     "short wavelengths (hybrid), log-spaced, uniform", "-",
                     choices=("hybrid", "log_wavelength", "uniform"))
@@ -299,7 +344,8 @@ class Output:
     """``[output]``: what random runs keep (MODEL.md §9)."""
 
     psd: list = key("responses whose evolutionary PSD <name>_psd is kept (PEM)", "-")
-    psd_every: int = key("keep the evolutionary PSD every n-th time step", "1", ge=1)
+    psd_every: int = key("keep the evolutionary PSD every n-th time step", "1", ge=1,
+                         le=1000000)
     k: float = key("factor k of <name>_max = max over time of |mean| + k sigma", "1", gt=0)
     peak_factor: str = key("estimator of <name>_peak (docs/random.md)", "-",
                            choices=("vanmarcke", "davenport"))
@@ -367,6 +413,11 @@ def default_case_text() -> str:
     return resources.files("modaltsb").joinpath("data/default_case.toml").read_text()
 
 
+#: First characters of a value that is meant as TOML (a list, an inline table, a quoted
+#: string): such a value that does not parse is a syntax error, not a bare string.
+_TOML_OPENERS = ("[", "{", '"', "'")
+
+
 def parse_override(text: str) -> tuple[str, Any]:
     """Split ``KEY=VALUE`` and parse VALUE as TOML, falling back to a bare string.
 
@@ -379,11 +430,20 @@ def parse_override(text: str) -> tuple[str, Any]:
     -------
     tuple
         (dotted key, parsed value).
+
+    Raises
+    ------
+    CaseError
+        Without ``=``, or for a VALUE that opens a TOML list, table or quoted string but does
+        not parse (the message quotes the override and the TOML error).
     """
     if "=" not in text:
-        raise CaseError(f"override {text!r}: expected KEY=VALUE, e.g. bridge.n_spans=1")
+        raise CaseError(f"override {_show(text)}: expected KEY=VALUE, e.g. bridge.n_spans=1")
     k, v = text.split("=", 1)
-    return k.strip(), parse_value(v.strip())
+    try:
+        return k.strip(), parse_value(v.strip())
+    except CaseError as exc:
+        raise CaseError(f"override {_show(text)}: {exc}") from None
 
 
 def parse_value(text: str) -> Any:
@@ -397,12 +457,77 @@ def parse_value(text: str) -> Any:
     Returns
     -------
     object
-        int, float, bool, str or list.
+        int, float, bool, str, list or dict.
+
+    Raises
+    ------
+    CaseError
+        A value that starts like a TOML list, table or quoted string (``[``, ``{``, ``"``,
+        ``'``) but is not valid TOML, e.g. ``["trailer"`` (an unclosed list).
     """
     try:
         return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
+    except tomllib.TOMLDecodeError as exc:
+        if text.lstrip().startswith(_TOML_OPENERS):
+            raise CaseError(f"TOML syntax error in the value {_show(text)}: "
+                            f"{_one_line(str(exc))}; close lists with ] and tables with }}, "
+                            'quote strings, e.g. train.cars=["trailer"]') from None
         return text
+
+
+def read_case_file(path: str | Path) -> dict:
+    """Read a case file as a TOML table, refusing what is not a TOML case file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file: UTF-8 TOML text (a leading byte-order mark is skipped).
+
+    Returns
+    -------
+    dict
+        The file's tables and keys (not yet merged or validated).
+
+    Raises
+    ------
+    CaseError
+        One line naming the path: missing, a directory or not a regular file, unreadable,
+        not UTF-8 text, not valid TOML, or holding no keys.
+    """
+    p = Path(path)
+    name = _show(str(p))
+    if p.is_dir():
+        raise CaseError(f"case file {name} is a directory, not a TOML case file")
+    if not p.exists():
+        raise CaseError(f"case file {name} does not exist")
+    if not p.is_file():
+        raise CaseError(f"case file {name} is not a regular file")
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise CaseError(f"case file {name} cannot be read: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise CaseError(f"case file {name} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at "
+                        f"offset {exc.start}): a case file is TOML text") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise CaseError(f"case file {name} is not valid TOML: {_one_line(str(exc))}") from None
+    except RecursionError:
+        raise CaseError(f"case file {name} is not a usable TOML case file: its lists or "
+                        "tables are nested too deeply") from None
+    if not _has_keys(data):
+        raise CaseError(f"case file {name} holds no keys (it is empty, or only comments and "
+                        "empty tables): write the keys that differ from the default case "
+                        "(docs/case-file.md), or leave the case file out to run the default "
+                        "case")
+    return data
+
+
+def _has_keys(table: dict) -> bool:
+    return any(not isinstance(v, dict) or _has_keys(v) for v in table.values())
 
 
 def load_case(path: str | Path | None = None,
@@ -425,17 +550,12 @@ def load_case(path: str | Path | None = None,
     Raises
     ------
     CaseError
-        (and its subclasses CaseKeyError, CaseTypeError) naming the key and the value.
+        (and its subclasses CaseKeyError, CaseTypeError) naming the key and the value, or
+        the case file (:func:`read_case_file`).
     """
     data = tomllib.loads(default_case_text())
     if path is not None:
-        p = Path(path)
-        if not p.is_file():
-            raise CaseError(f"case file {str(p)!r} does not exist")
-        try:
-            user = tomllib.loads(p.read_text())
-        except tomllib.TOMLDecodeError as exc:
-            raise CaseError(f"case file {str(p)!r} is not valid TOML: {exc}") from None
+        user = read_case_file(path)
         _check_known(user)
         data = _merge(data, user)
     return _build(_apply_overrides(data, overrides))
@@ -456,8 +576,8 @@ def _apply_overrides(data: dict, overrides) -> dict:
             data.setdefault(parts[0], {}).setdefault(parts[1], {})[parts[2]] = value
             continue
         if len(parts) != 2 or parts[0] not in SECTIONS:
-            raise CaseKeyError(f"unknown key {dotted!r}: expected TABLE.KEY with TABLE one of "
-                               f"{sorted(SECTIONS)}")
+            raise CaseKeyError(f"unknown key {_show(dotted)}: expected TABLE.KEY with TABLE one "
+                               f"of {sorted(SECTIONS)}{_suggest(dotted, _dotted_names())}")
         _check_known({parts[0]: {parts[1]: value}})
         data.setdefault(parts[0], {})[parts[1]] = value
     return data
@@ -473,6 +593,31 @@ def _merge(base: dict, top: dict) -> dict:
     return out
 
 
+def _dotted_names() -> list[str]:
+    return list(TOP_LEVEL) + [f"{t}.{f.name}" for t, cls in SECTIONS.items()
+                              for f in dataclasses.fields(cls)]
+
+
+def _suggest(name: str, candidates) -> str:
+    """``"; did you mean 'x'?"`` for the nearest candidate (difflib), or ``""``."""
+    near = difflib.get_close_matches(name, list(candidates), n=1, cutoff=0.6)
+    return f"; did you mean {near[0]!r}?" if near else ""
+
+
+def _owners(name: str) -> list[str]:
+    """The tables that declare a key ``name``."""
+    return [t for t, cls in SECTIONS.items() if name in {f.name for f in dataclasses.fields(cls)}]
+
+
+def _table_hint(table: str) -> str:
+    """The nearest table name, or the table of a key written without its table."""
+    hint = _suggest(table, list(SECTIONS) + list(TABLE_GROUPS) + list(TOP_LEVEL))
+    if hint or not isinstance(table, str):
+        return hint
+    owners = _owners(table)
+    return f"; did you mean [{owners[0]}] {table} = …?" if owners else ""
+
+
 def _check_known(data: dict) -> None:
     for table, content in data.items():
         if table in TOP_LEVEL:
@@ -481,26 +626,30 @@ def _check_known(data: dict) -> None:
             if not isinstance(content, dict) or not all(isinstance(v, dict)
                                                         for v in content.values()):
                 raise CaseTypeError(f"[{table}] must hold tables [{table}.<name>], got "
-                                    f"{content!r}")
+                                    f"{_show(content)}")
             continue
         if table not in SECTIONS:
-            raise CaseKeyError(f"unknown table [{table}]: allowed tables are "
+            raise CaseKeyError(f"unknown table [{_show(table)[1:-1]}]: allowed tables are "
                                f"{sorted(SECTIONS) + [g + '.<name>' for g in TABLE_GROUPS]} "
-                               f"and the top-level keys {sorted(TOP_LEVEL)}")
+                               f"and the top-level keys {sorted(TOP_LEVEL)}"
+                               f"{_table_hint(table)}")
         if not isinstance(content, dict):
-            raise CaseTypeError(f"[{table}] must be a table, got {content!r}")
+            raise CaseTypeError(f"[{table}] must be a table, got {_show(content)}")
         names = {f.name for f in dataclasses.fields(SECTIONS[table])}
         for k in content:
             if k not in names:
-                raise CaseKeyError(f"unknown key {table}.{k}: allowed keys of [{table}] are "
-                                   f"{sorted(names)}")
+                owners = _owners(k)
+                hint = (f"; did you mean {owners[0]}.{k}?" if owners
+                        else _suggest(f"{table}.{k}", [f"{table}.{n}" for n in names]))
+                raise CaseKeyError(f"unknown key {table}.{_show(k)[1:-1]}: allowed keys of "
+                                   f"[{table}] are {sorted(names)}{hint}")
 
 
 def _build(data: dict) -> Case:
     _check_known(data)
     title = data.get("title", "")
     if not isinstance(title, str):
-        raise CaseTypeError(f"title must be a string, got {title!r}")
+        raise CaseTypeError(f"title must be a string, got {_show(title)}")
     sections = {name: _build_section(name, cls, data.get(name, {}))
                 for name, cls in SECTIONS.items()}
     vehicles = tuple(sorted((name, tuple(sorted(table.items())))
@@ -526,9 +675,13 @@ def _build_section(name: str, cls: type, content: dict):
 def _check_value(dotted: str, value: Any, typ: type, meta: dict) -> Any:
     if typ is list:
         if not isinstance(value, (list, tuple)):
-            raise CaseTypeError(f"{dotted} = {value!r}: expected a list")
+            raise CaseTypeError(f"{dotted} = {_show(value)}: expected a list")
         if meta.get("length") is not None and len(value) != meta["length"]:
-            raise CaseError(f"{dotted} = {value!r}: expected a list of {meta['length']} values")
+            raise CaseError(f"{dotted} = {_show(value)}: expected a list of {meta['length']} "
+                            "values")
+        if meta.get("max_length") is not None and len(value) > meta["max_length"]:
+            raise CaseError(f"{dotted}: a list of {len(value)} values; at most "
+                            f"{meta['max_length']} are allowed")
         if meta.get("choices") is not None or dotted in ("train.cars", "output.psd"):
             items = [_check_scalar(dotted, v, str, meta) for v in value]
         else:
@@ -539,35 +692,95 @@ def _check_value(dotted: str, value: Any, typ: type, meta: dict) -> Any:
 
 def _check_scalar(dotted: str, value: Any, typ: type, meta: dict) -> Any:
     unit = meta.get("unit", "1")
+    in_unit = f" [{unit}]" if unit not in ("1", "-") else ""
+    allowed = allowed_text(meta, ascii=True)
+    also = f"; allowed: {allowed}{in_unit}" if allowed else ""
     if meta.get("auto") and value == "auto":
         return value
     if typ is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise CaseTypeError(f"{dotted} = {value!r}: expected a number [{unit}]")
-        value = float(value)
+            raise CaseTypeError(f"{dotted} = {_show(value)}: expected a number [{unit}]{also}")
+        try:
+            value = float(value)
+        except OverflowError:
+            raise CaseError(f"{dotted} = {_show(value)}: too large{also}") from None
         if math.isnan(value):
-            raise CaseError(f"{dotted} = nan: expected a number [{unit}]")
+            raise CaseError(f"{dotted} = nan: expected a number [{unit}]{also}")
+        if math.isinf(value) and not (meta.get("inf") and value > 0):
+            raise CaseError(f"{dotted} = {value!r}{in_unit}: must be a finite number{also}")
     elif typ is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise CaseTypeError(f"{dotted} = {value!r}: expected an integer")
+            raise CaseTypeError(f"{dotted} = {_show(value)}: expected an integer{also}")
     elif typ is str:
         if not isinstance(value, str):
-            raise CaseTypeError(f"{dotted} = {value!r}: expected a string")
+            raise CaseTypeError(f"{dotted} = {_show(value)}: expected a string")
     elif typ is bool:
         if not isinstance(value, bool):
-            raise CaseTypeError(f"{dotted} = {value!r}: expected true or false")
+            raise CaseTypeError(f"{dotted} = {_show(value)}: expected true or false")
     if meta.get("choices") is not None and value not in meta["choices"]:
-        raise CaseError(f"{dotted} = {value!r}: allowed values are "
-                        f"{', '.join(repr(c) for c in meta['choices'])}")
-    if typ in (float, int):
-        ge, gt, le = meta.get("ge"), meta.get("gt"), meta.get("le")
-        if ge is not None and not value >= ge:
-            raise CaseError(f"{dotted} = {value!r}: must be >= {ge} [{unit}]")
-        if gt is not None and not value > gt:
-            raise CaseError(f"{dotted} = {value!r}: must be > {gt} [{unit}]")
-        if le is not None and not value <= le:
-            raise CaseError(f"{dotted} = {value!r}: must be <= {le} [{unit}]")
+        raise CaseError(f"{dotted} = {_show(value)}: allowed values are "
+                        f"{', '.join(repr(c) for c in meta['choices'])}"
+                        f"{_suggest(value, meta['choices'])}")
+    if typ in (float, int) and not (meta.get("zero") and value == 0):
+        for name, op, ok in (("ge", ">=", lambda b: value >= b), ("gt", ">", lambda b: value > b),
+                             ("le", "<=", lambda b: value <= b)):
+            bound = meta.get(name)
+            if bound is not None and not ok(bound):
+                rule = f"{op} {_num(bound)}"
+                rest = also if allowed != rule else ""
+                raise CaseError(f"{dotted} = {_show(value)}: must be {rule}{in_unit}{rest}")
     return value
+
+
+def _num(x: float) -> str:
+    """A bound as written in messages and docs: integers in full, floats by ``:g``."""
+    return str(x) if isinstance(x, int) else f"{x:g}"
+
+
+def allowed_text(meta: Mapping[str, Any], ascii: bool = False) -> str:
+    """What a key allows, from its metadata: ``"> 0; ≤ 1000"``, ``"0 or ≥ 1e-06"``, ….
+
+    Parameters
+    ----------
+    meta : mapping
+        The key's metadata (:func:`schema`).
+    ascii : bool
+        ``>=``/``<=`` and ``and`` (error messages) instead of ``≥``/``≤`` and ``;`` (docs).
+
+    Returns
+    -------
+    str
+        The allowed values or range ("" when anything of the type is allowed).
+    """
+    ops = {"ge": ">=" if ascii else "≥", "gt": ">", "le": "<=" if ascii else "≤"}
+    parts = []
+    if meta.get("choices"):
+        parts.append(", ".join(f"{c!r}" if ascii else f"`{c}`" for c in meta["choices"]))
+    bounds = [f"{ops[s]} {_num(meta[s])}" for s in ("ge", "gt", "le")
+              if meta.get(s) is not None]
+    if bounds:
+        text = (" and " if ascii else "; ").join(bounds)
+        parts.append(f"0 or {text}" if meta.get("zero") else text)
+    if meta.get("inf"):
+        parts.append("inf")
+    if meta.get("length"):
+        parts.append(f"{meta['length']} values")
+    if meta.get("max_length"):
+        parts.append(f"at most {meta['max_length']} values")
+    if meta.get("auto"):
+        parts.append("'auto'" if ascii else "`auto`")
+    return "; ".join(parts)
+
+
+def _show(value: Any, width: int = 60) -> str:
+    """``repr(value)`` on one line, shortened to about ``width`` characters."""
+    text = _one_line(repr(value))
+    return text if len(text) <= width else text[:width - 1] + "…"
+
+
+def _one_line(text: str) -> str:
+    """The text with line breaks and other unprintable characters escaped."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def _check_consistency(case: Case) -> None:
@@ -584,6 +797,14 @@ def _check_consistency(case: Case) -> None:
     if len(set(r.enrichment_directions)) != len(r.enrichment_directions):
         raise CaseError(f"reduction.enrichment_directions = {list(r.enrichment_directions)!r}:"
                         " repeated direction")
+    if r.system_modes == "truncated" and r.system_residual == "static":
+        if r.system_damping != "diagonal":
+            raise CaseError(f"reduction.system_residual = 'static' needs "
+                            f"reduction.system_damping = 'diagonal' (got "
+                            f"{r.system_damping!r})")
+        if case.analysis.integrator != "newmark":
+            raise CaseError(f"reduction.system_residual = 'static' needs analysis.integrator "
+                            f"= 'newmark' (got {case.analysis.integrator!r})")
     ir = case.irregularity
     if not ir.wavelength_min < ir.wavelength_max:
         raise CaseError(f"irregularity.wavelength_min = {ir.wavelength_min!r} must be below "
@@ -593,9 +814,16 @@ def _check_consistency(case: Case) -> None:
     if not ir.components:
         raise CaseError("irregularity.components = []: name at least one of 'vertical', "
                         "'alignment', 'cross_level', 'gauge'")
+    if len(set(ir.components)) != len(ir.components):
+        raise CaseError(f"irregularity.components = {list(ir.components)!r}: repeated "
+                        "component")
     if not case.train.cars:
         raise CaseError("train.cars = []: name at least one vehicle")
-    from modaltsb.vehicle.train import validate_train  # vehicles are validated there
+    from modaltsb.vehicle.train import KINDS, validate_train  # vehicles are validated there
+    for name, items in case.vehicles:
+        if "kind" not in dict(items):
+            raise CaseKeyError(f"missing key vehicles.{name}.kind: allowed values are "
+                               f"{', '.join(repr(k) for k in KINDS)}")
     validate_train(case)
     t, b = case.track, case.bridge
     if 0.0 < b.pier_height < 1.0:
@@ -607,6 +835,79 @@ def _check_consistency(case: Case) -> None:
     if t.rail_foot_depth >= t.rail_axis_height + t.slab_thickness / 2 + 1.0:
         raise CaseError(f"track.rail_foot_depth = {t.rail_foot_depth!r}: implausibly deep "
                         "below the rail axis")
+
+
+# --------------------------------------------------------------------------- ignored keys
+_RANDOM_ONLY = ("analysis.block_memory_mb", "analysis.workers", "irregularity.spectrum",
+                "irregularity.components", "irregularity.wavelength_min",
+                "irregularity.wavelength_max", "irregularity.n_wavenumbers",
+                "irregularity.grid", "irregularity.max_spacing", "irregularity.table",
+                "irregularity.allow_extrapolation")
+_MONTE_CARLO_ONLY = ("analysis.n_samples", "analysis.seed", "analysis.errors")
+_PEM_ONLY = ("output.psd", "output.psd_every", "output.peak_factor")
+
+
+def _ignored_rules(case: Case) -> list[tuple[str, tuple[str, ...]]]:
+    """(why, keys) pairs: the keys that the case's choices leave unread."""
+    a, r, ir = case.analysis, case.reduction, case.irregularity
+    rules = []
+    if a.method == "deterministic":
+        rules.append(("analysis.method = 'deterministic' (no spectrum, samples or statistics)",
+                      _RANDOM_ONLY + _MONTE_CARLO_ONLY + _PEM_ONLY + ("output.k",)))
+        if not ir.profile:
+            rules.append(("a deterministic run without irregularity.profile",
+                          ("irregularity.start", "irregularity.taper_length")))
+    elif a.method == "pem":
+        rules.append(("analysis.method = 'pem'", _MONTE_CARLO_ONLY))
+    else:
+        rules.append(("analysis.method = 'monte_carlo'", _PEM_ONLY))
+    if a.integrator == "newmark":
+        rules.append(("analysis.integrator = 'newmark'", ("analysis.rho_inf",)))
+    if a.dt > 0:
+        rules.append((f"analysis.dt = {a.dt!r} (not automatic)", ("analysis.steps_per_period",)))
+    if r.system_modes == "none":
+        rules.append(("reduction.system_modes = 'none'",
+                      ("reduction.system_cutoff_hz", "reduction.system_damping",
+                       "reduction.system_residual")))
+    return rules
+
+
+@functools.lru_cache(maxsize=1)
+def _default_values() -> dict:
+    d = case_to_dict(load_case())
+    return {f"{t}.{k}": v for t, keys in d.items() if isinstance(keys, dict)
+            for k, v in keys.items()}
+
+
+def ignored_keys(case: Case) -> dict[str, str]:
+    """Keys the case sets away from their default that its chosen methods do not read.
+
+    The choices are ``analysis.method`` (the spectrum and grid are read only by PEM and
+    Monte Carlo, the samples and seed only by Monte Carlo, ``output.psd``, ``psd_every`` and
+    ``peak_factor`` only by PEM, ``output.k`` by neither deterministic run; the modulation
+    of a deterministic run only with a profile), ``analysis.integrator`` (``rho_inf`` only
+    for generalized-α), ``analysis.dt`` (``steps_per_period`` only for the automatic step)
+    and ``reduction.system_modes`` (the ``system_*`` keys only for truncated system modes).
+
+    Parameters
+    ----------
+    case : Case
+        The case.
+
+    Returns
+    -------
+    dict
+        Dotted key → the choice that makes it unread, in declaration order.
+    """
+    defaults = _default_values()
+    d = case_to_dict(case)
+    out = {}
+    for why, keys in _ignored_rules(case):
+        for dotted in keys:
+            t, k = dotted.split(".")
+            if d[t][k] != defaults[dotted]:
+                out[dotted] = why
+    return out
 
 
 def case_to_dict(case: Case) -> dict:
@@ -673,19 +974,9 @@ def reference_markdown() -> str:
                 "| key | type | unit | default | allowed | meaning |",
                 "|---|---|---|---|---|---|"]
         for name, meta in keys.items():
-            allowed = []
-            if meta["choices"]:
-                allowed.append(", ".join(f"`{c}`" for c in meta["choices"]))
-            for sym, op in (("ge", "≥"), ("gt", ">"), ("le", "≤")):
-                if meta[sym] is not None:
-                    allowed.append(f"{op} {meta[sym]:g}")
-            if meta["length"]:
-                allowed.append(f"{meta['length']} values")
-            if meta["auto"]:
-                allowed.append("`auto`")
             value = default[table][name]
             shown = f"{value:.6g}" if isinstance(value, float) else _toml_value(value)
             out.append(f"| `{name}` | {meta['type']} | {meta['unit']} | `{shown}` | "
-                       f"{'; '.join(allowed)} | {meta['doc']} |")
+                       f"{allowed_text(meta)} | {meta['doc']} |")
         out.append("")
     return "\n".join(out)

@@ -17,14 +17,21 @@ Both use the same Ω_k, ΔΩ_k; both have the variance Σ_k S(Ω_k) ΔΩ_k ≈ �
 
 Rails (MODEL.md §8): Z_L = z_v + Δh/2, Z_R = z_v − Δh/2, Y_L = y_a + y_g/2,
 Y_R = y_a − y_g/2 (:data:`RAIL_MAP`, :func:`rail_irregularities`).
+
+Files (:func:`read_profile`, :func:`read_psd_table`): a measured profile
+(``irregularity.profile``) and a tabulated PSD (``irregularity.table``) are read and checked
+here, every refusal one line naming the key and the path.
 """
 
 from __future__ import annotations
 
+import io
 import math
 import numbers
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
@@ -66,6 +73,9 @@ __all__ = [
     "rail_irregularities",
     "PseudoExcitation",
     "pseudo_excitation",
+    "PROFILE_COLUMNS",
+    "read_profile",
+    "read_psd_table",
 ]
 
 
@@ -767,3 +777,152 @@ def pseudo_excitation(
         aE * (g1 + 1j * W * g),
         aE * (g2 + 2j * W * g1 - W**2 * g),
     )
+
+
+# --------------------------------------------------------------------------------------
+# Profile and table files
+# --------------------------------------------------------------------------------------
+
+#: Columns of a profile file, after its header line: x [m] and the four components [m].
+PROFILE_COLUMNS: tuple[str, ...] = ("x",) + COMPONENTS
+
+
+def _read_text(path, key: str) -> str:
+    """The UTF-8 text of the file named by case key ``key`` (a byte-order mark skipped)."""
+    p = Path(path)
+    where = f"{key} = {str(path)!r}"
+    if p.is_dir():
+        raise CaseError(f"{where}: is a directory, not a CSV file")
+    if not p.exists():
+        rel = "" if p.is_absolute() else f" (relative to the working directory {str(Path.cwd())!r})"
+        raise CaseError(f"{where}: file not found{rel}")
+    if not p.is_file():
+        raise CaseError(f"{where}: not a regular file")
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise CaseError(f"{where}: cannot be read ({exc.strerror or exc})") from None
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise CaseError(f"{where}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset "
+                        f"{exc.start}): expected a CSV text file") from None
+
+
+def read_profile(path, key: str = "irregularity.profile") -> np.ndarray:
+    """Read and check a measured profile: a header line, then rows of five numbers.
+
+    Columns (comma separated) :data:`PROFILE_COLUMNS`: x [m], strictly increasing, and the
+    vertical, alignment, cross_level and gauge irregularities [m]; at least 4 rows, every
+    value finite.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The CSV file (UTF-8; a byte-order mark is skipped).
+    key : str
+        The case key that names the file, for the messages.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n, 5): the rows, columns in :data:`PROFILE_COLUMNS` order [m].
+
+    Raises
+    ------
+    CaseError
+        One line naming ``key`` and the path: missing, unreadable, not text, empty, not five
+        numeric columns, fewer than 4 rows, a non-finite value (row and column named), or x
+        not strictly increasing.
+    """
+    text = _read_text(path, key)
+    where = f"{key} = {str(path)!r}"
+    layout = "a header line, then rows " + ", ".join(PROFILE_COLUMNS) + " [m]"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")          # numpy's "input contained no data"
+        try:
+            data = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1, ndmin=2)
+        except (ValueError, IndexError) as exc:
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise CaseError(f"{where}: not a CSV of 5 numeric columns ({first}); expected "
+                            f"{layout}") from None
+    if data.size == 0:
+        raise CaseError(f"{where}: holds no data rows; expected {layout}")
+    if data.shape[1] != len(PROFILE_COLUMNS):
+        raise CaseError(f"{where}: {data.shape[1]} columns; expected {layout}")
+    if data.shape[0] < 4:
+        raise CaseError(f"{where}: {data.shape[0]} data rows; at least 4 are needed "
+                        "(cubic spline)")
+    bad = np.argwhere(~np.isfinite(data))
+    if bad.size:
+        i, j = bad[0]
+        raise CaseError(f"{where}: data row {i + 1} has {PROFILE_COLUMNS[j]} = {data[i, j]!r}; "
+                        "every value must be finite")
+    step = np.diff(data[:, 0])
+    if np.any(step <= 0.0):
+        i = int(np.flatnonzero(step <= 0.0)[0]) + 1
+        raise CaseError(f"{where}: x must increase strictly (data row {i + 1}: x = "
+                        f"{data[i, 0]!r} m after {data[i - 1, 0]!r} m)")
+    return data
+
+
+def read_psd_table(path, component: str = "vertical",
+                   key: str = "irregularity.table") -> TabulatedSpectrum:
+    """Read and check a tabulated PSD: rows of wavenumber [rad/m] and PSD [m²/(rad/m)].
+
+    The layout of :meth:`TabulatedSpectrum.from_csv`: two columns separated by commas,
+    semicolons or white space, one optional header line, lines starting with ``#`` skipped;
+    UTF-8 text (a byte-order mark is skipped).
+
+    Parameters
+    ----------
+    path : str or path-like
+        The CSV file.
+    component : str
+        The component the table serves (one of :data:`COMPONENTS`).
+    key : str
+        The case key that names the file, for the messages.
+
+    Returns
+    -------
+    TabulatedSpectrum
+        Named after the file's stem.
+
+    Raises
+    ------
+    CaseError
+        One line naming ``key`` and the path: missing, unreadable, not text, no data rows,
+        a line that is not two numbers, or values that are not finite, positive and
+        increasing in wavenumber.
+    """
+    text = _read_text(path, key)
+    where = f"{key} = {str(path)!r}"
+    rows: list[tuple[float, float]] = []
+    header_seen = False
+    for number, line in enumerate(text.splitlines(), start=1):
+        stripped = line.strip()
+        if not stripped or stripped.startswith("#"):
+            continue
+        fields = stripped.replace(",", " ").replace(";", " ").split()
+        try:
+            values = [float(v) for v in fields]
+        except ValueError:
+            if rows or header_seen:
+                raise CaseError(f"{where}: line {number} is not two numbers: "
+                                f"{stripped[:40]!r}") from None
+            header_seen = True
+            continue
+        if len(values) != 2:
+            raise CaseError(f"{where}: line {number} has {len(values)} columns; expected two "
+                            "(wavenumber rad/m, PSD m2/(rad/m))")
+        rows.append((values[0], values[1]))
+    if not rows:
+        raise CaseError(f"{where}: holds no data rows; expected rows of wavenumber [rad/m] "
+                        "and PSD [m2/(rad/m)]")
+    table = np.array(rows)
+    try:
+        return TabulatedSpectrum(table[:, 0], table[:, 1], component=component,
+                                 name=Path(path).stem)
+    except CaseError as exc:
+        reason = str(exc).split(": ", 1)[-1]
+        raise CaseError(f"{where}: {reason}") from None

@@ -37,6 +37,8 @@ from modaltsb.solvers.deterministic import RESPONSE_ATTRS, standard_outputs
 from modaltsb.solvers.parallel import check_workers, columns_for_workers, map_blocks
 from modaltsb.solvers.random_common import (
     DERIVED,
+    RATIO_PAIR,
+    PairSums,
     RandomSetup,
     add_statistics,
     available_outputs,
@@ -49,6 +51,8 @@ from modaltsb.solvers.random_common import (
     mean_dataset,
     random_attrs,
     random_setup,
+    ratio_moments,
+    ratio_psd,
     squared_unit,
     static_wheel_loads,
 )
@@ -81,6 +85,13 @@ class PseudoMoments:
         Times of the PSD records [s], shape (n_psd,).
     n_columns : int
         Pseudo columns integrated (components that reach no input are skipped).
+    pair : PairSums or None
+        Sums of the products of Q̃ and P̃ (:data:`~modaltsb.solvers.random_common.RATIO_PAIR`)
+        and their derivatives, for the first-order σ of Q/P; None when the run has no
+        wheel forces.
+    pair_psd : numpy.ndarray or None
+        Re Σ_p conj(Q̃_pk) P̃_pk / ΔΩ_k, (K, wheelset, side, n_psd) [N² m rad-1], when
+        both wheel forces' PSDs are kept; else None.
     """
 
     t: np.ndarray
@@ -91,6 +102,8 @@ class PseudoMoments:
     psd: dict
     psd_time: np.ndarray
     n_columns: int
+    pair: PairSums | None = None
+    pair_psd: np.ndarray | None = None
 
 
 def _pseudo_irregularity(rsr: RandomSetup, cols: np.ndarray, with_mean: bool):
@@ -123,6 +136,10 @@ def _pseudo_irregularity(rsr: RandomSetup, cols: np.ndarray, with_mean: bool):
     return irregularity
 
 
+#: The cross sums of the Q/P pair kept besides each force's own sums (PairSums names).
+_PAIR_SUMS = ("xy", "dxdy", "xdy", "ydx")
+
+
 class _Totals:
     """Sums over all blocks (allocated at the first record of a response)."""
 
@@ -131,6 +148,14 @@ class _Totals:
         self.n_psd = (n_t - 1) // psd_every + 1
         self.t = np.zeros(n_t)
         self.mean, self.var, self.var_dot, self.cross, self.psd = {}, {}, {}, {}, {}
+        self.pair: dict[str, np.ndarray] = {}         # _PAIR_SUMS of (Q̃, P̃), complex
+        self.pair_psd: np.ndarray | None = None
+
+    def ensure_pair(self, dims: tuple) -> None:
+        if not self.pair:
+            self.pair = {k: np.zeros(dims + (self.n_t,), complex) for k in _PAIR_SUMS}
+            if all(n in self.psd_names for n in RATIO_PAIR):
+                self.pair_psd = np.zeros(dims + (self.K, self.n_psd))
 
     def ensure(self, name: str, dims: tuple) -> None:
         if name not in self.var:
@@ -152,8 +177,23 @@ class _Totals:
                 self.psd[name] += other.psd[name]
             if mean_too:
                 self.mean[name] = other.mean[name]
+        if other.pair:
+            self.ensure_pair(other.pair["xy"].shape[:-1])
+            for key, val in other.pair.items():
+                self.pair[key] += val
+            if other.pair_psd is not None:
+                self.pair_psd += other.pair_psd
         if mean_too:
             self.t = other.t
+
+    def pair_sums(self) -> PairSums | None:
+        """The Gram sums of (Q̃, P̃) with their derivatives, or None without wheel forces."""
+        if not self.pair:
+            return None
+        x, y = RATIO_PAIR
+        return PairSums(self.var[x], self.var[y], self.pair["xy"], self.var_dot[x],
+                        self.var_dot[y], self.pair["dxdy"], self.cross[x], self.cross[y],
+                        self.pair["xdy"], self.pair["ydx"])
 
 
 class _BlockRecorder:
@@ -177,12 +217,42 @@ class _BlockRecorder:
         self.tot.var_dot[name][..., j] += np.sum(D.real ** 2 + D.imag ** 2, axis=-1)
         self.tot.cross[name][..., j] += np.sum(np.conj(Y) * D, axis=-1)
 
+    def _pair_derivatives(self, dx: list, dy: list) -> None:
+        """Cross sums of (Q̃, P̃) with their derivatives, from the same differences
+        (j, Y, D) as their own sums."""
+        pair = self.tot.pair
+        for (j, X, DX), (_, Y, DY) in zip(dx, dy):
+            pair["dxdy"][..., j] += np.sum(np.conj(DX) * DY, axis=-1)
+            pair["xdy"][..., j] += np.sum(np.conj(X) * DY, axis=-1)
+            pair["ydx"][..., j] += np.sum(np.conj(Y) * DX, axis=-1)
+
+    def _differences(self, h: list, n: int) -> list:
+        """(j, Y_j, dY/dt at j) that the record n completes (central differences, a
+        second-order one-sided one at the start)."""
+        if n < 2:
+            return []
+        out = [(n - 1, h[-2], (h[-1] - h[-3]) / (2 * self.dt))]
+        if n == 2:
+            out.insert(0, (0, h[0], (4 * h[1] - 3 * h[0] - h[2]) / (2 * self.dt)))
+        return out
+
+    def _end_differences(self, h: list) -> list:
+        """(j, Y_j, dY/dt at j) at the end of the record (and the start of a 2-point one)."""
+        last = self.n - 1
+        if last == 1:             # only two records: first-order differences
+            D = (h[1] - h[0]) / self.dt
+            return [(0, h[0], D), (1, h[1], D)]
+        if last >= 2:             # second-order one-sided difference at the end
+            return [(last, h[2], (3 * h[2] - 4 * h[1] + h[0]) / (2 * self.dt))]
+        return []
+
     def __call__(self, rec: StepRecord) -> None:
         n = self.n
         self.n += 1
         tot = self.tot
         if self.with_mean:
             tot.t[n] = rec.t
+        current, diffs = {}, {}
         for name, val in self.outputs(self.rsr.run, rec).items():
             tot.ensure(name, val.shape[:-1])
             if self.with_mean:
@@ -197,21 +267,29 @@ class _BlockRecorder:
             h.append(Y)
             if len(h) > 3:
                 del h[0]
-            if n == 2:            # second-order one-sided difference at the start
-                self._derivative(name, 0, h[0], (4 * h[1] - 3 * h[0] - h[2]) / (2 * self.dt))
-            if n >= 2:
-                self._derivative(name, n - 1, h[-2], (h[-1] - h[-3]) / (2 * self.dt))
+            current[name] = Y
+            diffs[name] = self._differences(h, n)
+            for j, Yj, D in diffs[name]:
+                self._derivative(name, j, Yj, D)
+        x, y = RATIO_PAIR
+        if x in current and y in current:
+            tot.ensure_pair(current[x].shape[:-1])
+            XY = np.conj(current[x]) * current[y]
+            tot.pair["xy"][..., n] += np.sum(XY, axis=-1)
+            if tot.pair_psd is not None and n % tot.psd_every == 0:
+                tot.pair_psd[..., n // tot.psd_every] += (XY.real * self.w) @ self.onehot
+            self._pair_derivatives(diffs[x], diffs[y])
 
     def finish(self) -> None:
         """Derivatives at the end of the record (and at the start of a 2-point record)."""
-        last = self.n - 1
+        diffs = {}
         for name, h in self.hist.items():
-            if last == 1:         # only two records: first-order differences
-                D = (h[1] - h[0]) / self.dt
-                self._derivative(name, 0, h[0], D)
-                self._derivative(name, 1, h[1], D)
-            elif last >= 2:       # second-order one-sided difference at the end
-                self._derivative(name, last, h[2], (3 * h[2] - 4 * h[1] + h[0]) / (2 * self.dt))
+            diffs[name] = self._end_differences(h)
+            for j, Y, D in diffs[name]:
+                self._derivative(name, j, Y, D)
+        x, y = RATIO_PAIR
+        if x in diffs and y in diffs:
+            self._pair_derivatives(diffs[x], diffs[y])
 
 
 def pseudo_moments(rsr: RandomSetup, outputs: Callable = standard_outputs,
@@ -270,8 +348,9 @@ def pseudo_moments(rsr: RandomSetup, outputs: Callable = standard_outputs,
                combine=lambda i, part: tot.add(part, i == 0))
     psd_time = tot.t[::tot.psd_every]
     psd_out = {name: np.moveaxis(a, -2, 0) for name, a in tot.psd.items()}
+    pair_psd = None if tot.pair_psd is None else np.moveaxis(tot.pair_psd, -2, 0)
     return PseudoMoments(tot.t, tot.mean, tot.var, tot.var_dot, tot.cross, psd_out, psd_time,
-                         len(cols))
+                         len(cols), tot.pair_sums(), pair_psd)
 
 
 def run_pem(case: Case, cache: MutableMapping | None = None,
@@ -303,10 +382,12 @@ def run_pem(case: Case, cache: MutableMapping | None = None,
           (``wavenumber``, dims…, ``psd_time``) [unit² m rad-1], one-sided per rad m-1,
           every ``output.psd_every`` steps.
 
-        ``derailment_coefficient_std`` = σ_Q/P̄ and ``offload_factor_std`` = σ_P/P̄
-        (linearised about the static wheel load P̄).  Also ``static_wheel_load`` [N],
-        ``wavenumber_width`` ΔΩ_k and ``irregularity_psd`` S_c(Ω_k).  Coordinates as
-        ``run_deterministic`` plus ``wavenumber`` [rad m-1] and ``component``.
+        ``derailment_coefficient_std`` is the first-order σ of Q/P about the means Q̄(t),
+        P̄(t): the σ of (Q̃ − (Q̄/P̄) P̃)/P̄ (``random_common.ratio_moments``);
+        ``offload_factor_std`` = σ_P/P̄_static (exact: the factor is linear in P).  Also
+        ``static_wheel_load`` [N], ``wavenumber_width`` ΔΩ_k and ``irregularity_psd``
+        S_c(Ω_k).  Coordinates as ``run_deterministic`` plus ``wavenumber`` [rad m-1]
+        and ``component``.
 
     Raises
     ------
@@ -327,6 +408,8 @@ def run_pem(case: Case, cache: MutableMapping | None = None,
     available = available_outputs(run)
     psd_names = check_psd_names(case, available)
     internal_psd = {DERIVED[n][0] if n in DERIVED else n for n in psd_names}
+    if "derailment_coefficient" in psd_names:        # Q/P needs both forces and their cross
+        internal_psd |= set(RATIO_PAIR)
     pm = pseudo_moments(rsr, standard_outputs, internal_psd, case.output.psd_every,
                         progress=progress)
     ds = mean_dataset(run, pm.t, pm.mean)
@@ -335,23 +418,32 @@ def run_pem(case: Case, cache: MutableMapping | None = None,
                   "comment": "Rice crossing rates of the non-stationary Gaussian response, "
                              f"{method} first-passage law (docs/random.md)"}
     P_bar = static_wheel_loads(run)[:, :, None]
-    stats = {}
-    for name in pm.var:
-        stats[name] = (pm.mean[name], pm.var[name], pm.var_dot[name], pm.cross[name], 1.0)
-    for name, (base, note) in DERIVED.items():
-        if base in pm.var:
-            stats[name] = (ds[name].values,) + stats[base][1:4] + (P_bar,)
-    for name, (mean, var, var_dot, cross, scale) in stats.items():
-        s2 = 1.0 / np.square(scale)
-        v, vd, cr = var * s2, var_dot * s2, cross * s2
+    x, y = RATIO_PAIR
+    stats = {name: (pm.mean[name], pm.var[name], pm.var_dot[name], pm.cross[name])
+             for name in pm.var}
+    if "offload_factor" in ds:           # (P̄ − P)/P̄: linear in P, σ_P/P̄ is exact
+        s2 = 1.0 / np.square(P_bar)
+        stats["offload_factor"] = (ds.offload_factor.values, pm.var[y] * s2,
+                                   pm.var_dot[y] * s2, pm.cross[y] * s2)
+    if pm.pair is not None:              # Q/P to first order about the means Q̄(t), P̄(t)
+        stats["derailment_coefficient"] = ((ds.derailment_coefficient.values,)
+                                           + ratio_moments(pm.t, pm.mean[x], pm.mean[y],
+                                                           pm.pair))
+    for name, (mean, v, vd, cr) in stats.items():
         peak = expected_maximum(pm.t, mean, v, vd, cr.real, cr.imag, method)
         add_statistics(ds, name, np.sqrt(v), k, peak, peak_attrs,
                        DERIVED[name][1] if name in DERIVED else "")
+    every = case.output.psd_every
     for name in psd_names:
-        base, scale = (DERIVED[name][0], P_bar[None]) if name in DERIVED else (name, 1.0)
+        if name == "derailment_coefficient":
+            psd = ratio_psd(pm.mean[x][..., ::every], pm.mean[y][..., ::every], pm.psd[x],
+                            pm.psd[y], pm.pair_psd)
+        elif name == "offload_factor":
+            psd = pm.psd[y] / np.square(P_bar[None])
+        else:
+            psd = pm.psd[name]
         units, long = RESPONSE_ATTRS[name]
-        ds[f"{name}_psd"] = (("wavenumber",) + ds[name].dims[:-1] + ("psd_time",),
-                             pm.psd[base] / np.square(scale),
+        ds[f"{name}_psd"] = (("wavenumber",) + ds[name].dims[:-1] + ("psd_time",), psd,
                              {"units": squared_unit(units, "m rad-1"),
                               "long_name": f"evolutionary PSD of the {long}",
                               "convention": "one-sided in wavenumber Omega [rad m-1]: "

@@ -62,18 +62,26 @@ __all__ = [
     "PEAK_METHODS",
     "expected_maximum",
     "squared_unit",
+    "RATIO_PAIR",
+    "PairSums",
+    "ratio_moments",
+    "ratio_psd",
 ]
 
 #: Row of each rail input (direction, side) in RAIL_MAP / RAILS order.
 RAIL_ROW = {("Z", "left"): 0, ("Z", "right"): 1, ("Y", "left"): 2, ("Y", "right"): 3}
 
-#: Derived wheel ratios: name → (force they are formed from, linearised σ description).
+#: Derived wheel ratios: name → (force they are formed from, σ description).
 DERIVED = {
-    "derailment_coefficient": ("wheel_force_y", "sigma_Q / P_static (linearised about the "
-                               "static wheel load)"),
-    "offload_factor": ("wheel_force_z", "sigma_P / P_static (linearised: the factor is "
-                       "linear in P)"),
+    "derailment_coefficient": ("wheel_force_y", "first-order (linearised) sigma of Q/P: "
+                               "std of (Q~ - (Q_mean/P_mean) P~)/P_mean, Q_mean and P_mean "
+                               "the mean wheel forces at each time"),
+    "offload_factor": ("wheel_force_z", "sigma_P / P_static (exact: the factor is linear "
+                       "in P)"),
 }
+
+#: The two forces the derailment coefficient Q/P is formed from (numerator, denominator).
+RATIO_PAIR = ("wheel_force_y", "wheel_force_z")
 
 #: Estimators of ``<name>_peak`` (``output.peak_factor``).
 PEAK_METHODS = ("vanmarcke", "davenport")
@@ -455,6 +463,124 @@ def _expected_maximum(t, mu, var, var_dot, cov, lam1, method, n_levels, max_leve
     peak = b0 + s_max * np.trapezoid(exceed, levels, axis=-1)
     peak = np.where(s_max > 0, peak, b0)
     return np.where(bad, np.nan, peak)
+
+
+# ------------------------------------------------------------- first-order Q/P
+
+
+@dataclass(frozen=True, eq=False)
+class PairSums:
+    """Sums over the pseudo columns of the products of two responses x̃, ỹ and their time
+    derivatives, per element and time (the Gram matrix of (x̃, ỹ, dx̃/dt, dỹ/dt)).
+
+    For the derailment coefficient x̃ = Q̃ (``wheel_force_y``) and ỹ = P̃
+    (``wheel_force_z``).  Every attribute has the shape (dims…, n_t); the unit of x times
+    the unit of y, per s for each derivative.
+
+    Attributes
+    ----------
+    xx, yy : numpy.ndarray
+        Σ |x̃|², Σ |ỹ|² (real).
+    xy : numpy.ndarray
+        Σ conj(x̃) ỹ (complex).
+    dxdx, dydy : numpy.ndarray
+        Σ |dx̃/dt|², Σ |dỹ/dt|² (real).
+    dxdy : numpy.ndarray
+        Σ conj(dx̃/dt) dỹ/dt (complex).
+    xdx, ydy, xdy, ydx : numpy.ndarray
+        Σ conj(x̃) dx̃/dt, Σ conj(ỹ) dỹ/dt, Σ conj(x̃) dỹ/dt, Σ conj(ỹ) dx̃/dt (complex).
+    """
+
+    xx: np.ndarray
+    yy: np.ndarray
+    xy: np.ndarray
+    dxdx: np.ndarray
+    dydy: np.ndarray
+    dxdy: np.ndarray
+    xdx: np.ndarray
+    ydy: np.ndarray
+    xdy: np.ndarray
+    ydx: np.ndarray
+
+
+def _ratio_coefficients(t, x_mean, y_mean):
+    """a = 1/ȳ, b = −x̄/ȳ² and their time derivatives (np.gradient in t)."""
+    a = 1.0 / y_mean
+    b = -x_mean * a * a
+    if y_mean.shape[-1] > 1:
+        da, db = np.gradient(a, t, axis=-1), np.gradient(b, t, axis=-1)
+    else:
+        da, db = np.zeros_like(a), np.zeros_like(b)
+    return a, b, da, db
+
+
+def ratio_moments(t, x_mean, y_mean, s: PairSums):
+    """First-order moments of the ratio z = x/y about the means, from the pseudo responses.
+
+    To first order in the fluctuations x′, y′ about the means x̄(t), ȳ(t),
+    z − x̄/ȳ = (x′ − (x̄/ȳ) y′)/ȳ = a x′ + b y′ with a = 1/ȳ and b = −x̄/ȳ², so each pseudo
+    column's z̃ = a x̃ + b ỹ and dz̃/dt = ȧ x̃ + a dx̃/dt + ḃ ỹ + b dỹ/dt.  Summed over the
+    columns:
+
+        σ_z² = a² Σ|x̃|² + b² Σ|ỹ|² + 2ab Re Σ conj(x̃)ỹ,
+        σ̇_z² = cᵀ Re G c,  c = (ȧ, a, ḃ, b),  G the Gram matrix of (x̃, dx̃/dt, ỹ, dỹ/dt),
+        Σ conj(z̃) dz̃/dt = Σ_ij z_i c_j G_ij,  z = (a, 0, b, 0).
+
+    For the derailment coefficient x = Q, y = P: σ of (Q̃ − (Q̄/P̄) P̃)/P̄.  Dropping the
+    second term (σ_Q/P̄) misses a term of the same order where Q̄ ≈ λ_e P̄ at a coned wheel.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Times [s], shape (n_t,).
+    x_mean, y_mean : numpy.ndarray
+        Means x̄(t), ȳ(t) [unit of x, of y], shape (dims…, n_t); ȳ ≠ 0.
+    s : PairSums
+        Sums over the pseudo columns.
+
+    Returns
+    -------
+    var : numpy.ndarray
+        σ_z² [(unit x / unit y)²].
+    var_dot : numpy.ndarray
+        σ̇_z² = Σ |dz̃/dt|² [(unit x / unit y)² s-2].
+    cross : numpy.ndarray
+        Σ conj(z̃) dz̃/dt, complex [(unit x / unit y)² s-1]: real part E[z′ż′], imaginary
+        part the first spectral moment λ1.
+    """
+    a, b, da, db = _ratio_coefficients(t, x_mean, y_mean)
+    xy = s.xy
+    var = a * a * s.xx + b * b * s.yy + 2 * a * b * xy.real
+    var_dot = (da * da * s.xx + a * a * s.dxdx + db * db * s.yy + b * b * s.dydy
+               + 2 * (da * a * s.xdx.real + da * db * xy.real + da * b * s.xdy.real
+                      + a * db * s.ydx.real + a * b * s.dxdy.real + db * b * s.ydy.real))
+    cross = (a * da * s.xx + a * a * s.xdx + a * db * xy + a * b * s.xdy
+             + b * da * np.conj(xy) + b * a * s.ydx + b * db * s.yy + b * b * s.ydy)
+    return np.maximum(var, 0.0), np.maximum(var_dot, 0.0), cross
+
+
+def ratio_psd(x_mean, y_mean, Sxx, Syy, Sxy_real):
+    """First-order evolutionary PSD of z = x/y: a² S_xx + b² S_yy + 2ab Re S_xy.
+
+    a = 1/ȳ and b = −x̄/ȳ² as in :func:`ratio_moments`.
+
+    Parameters
+    ----------
+    x_mean, y_mean : numpy.ndarray
+        Means x̄, ȳ at the PSD times, shape (dims…, n_psd).
+    Sxx, Syy : numpy.ndarray
+        Evolutionary PSDs of x and y, shape (K, dims…, n_psd) [unit² m rad-1].
+    Sxy_real : numpy.ndarray
+        Re Σ_p conj(x̃_pk) ỹ_pk / ΔΩ_k, same shape.
+
+    Returns
+    -------
+    numpy.ndarray
+        S_z(Ω_k, t), shape (K, dims…, n_psd) [(unit x / unit y)² m rad-1], ≥ 0.
+    """
+    a = 1.0 / y_mean
+    b = -x_mean * a * a
+    return np.maximum(a * a * Sxx + b * b * Syy + 2 * a * b * Sxy_real, 0.0)
 
 
 # ---------------------------------------------------------------------- datasets

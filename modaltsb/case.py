@@ -495,7 +495,7 @@ def read_case_file(path: str | Path) -> dict:
         not UTF-8 text, not valid TOML, or holding no keys.
     """
     p = Path(path)
-    name = _show(str(p))
+    name = _one_line(repr(str(p)))
     if p.is_dir():
         raise CaseError(f"case file {name} is a directory, not a TOML case file")
     if not p.exists():

@@ -856,13 +856,13 @@ def read_profile(path, key: str = "irregularity.profile") -> np.ndarray:
     bad = np.argwhere(~np.isfinite(data))
     if bad.size:
         i, j = bad[0]
-        raise CaseError(f"{where}: data row {i + 1} has {PROFILE_COLUMNS[j]} = {data[i, j]!r}; "
-                        "every value must be finite")
+        raise CaseError(f"{where}: data row {i + 1} has {PROFILE_COLUMNS[j]} = "
+                        f"{float(data[i, j])!r}; every value must be finite")
     step = np.diff(data[:, 0])
     if np.any(step <= 0.0):
         i = int(np.flatnonzero(step <= 0.0)[0]) + 1
         raise CaseError(f"{where}: x must increase strictly (data row {i + 1}: x = "
-                        f"{data[i, 0]!r} m after {data[i - 1, 0]!r} m)")
+                        f"{float(data[i, 0])!r} m after {float(data[i - 1, 0])!r} m)")
     return data
 
 

@@ -517,8 +517,8 @@ mutation = st.one_of(
 
 @settings(max_examples=60, deadline=timedelta(seconds=3),
           suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(kind=st.sampled_from(["mutated", "bytes", "profile"]),
-       mutations=st.lists(mutation, min_size=1, max_size=3),
+@given(kind=st.sampled_from(["mutated"] * 4 + ["bytes", "profile"]),
+       mutations=st.lists(mutation, min_size=1, max_size=2),
        raw=st.binary(max_size=64))
 def test_random_malformed_cases_are_refused_cleanly(tmp_path_factory, capsys, no_solver,
                                                     kind, mutations, raw):

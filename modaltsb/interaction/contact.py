@@ -134,6 +134,7 @@ class ContactReader:
         self._key_base = np.cumsum([0] + [p.component.n_dofs for p in structure.parts])
         self.n_keys = int(self._key_base[-1])
         self._rows_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._groups_cache: list | None = None
         names = sorted(set(self.member))
         self._tables = [self._element_table(name) for name in names]   # by member id
         self._member_id = np.array([names.index(m) for m in self.member])
@@ -228,14 +229,15 @@ class ContactReader:
                              "lengthen approach.length_before/after or shorten "
                              "analysis.run_in/run_out/duration")
 
-    def _locate(self, x: np.ndarray):
+    def _locate(self, x: np.ndarray, member_id: np.ndarray | None = None):
         """Element (row of its member's table, -1: rigid ground), xi and length of each
-        input."""
-        elem = -np.ones(self.n_r, dtype=int)
-        xi = np.zeros(self.n_r)
-        L = np.ones(self.n_r)
+        input (or of points x on the members ``member_id``, same shape)."""
+        member_id = self._member_id if member_id is None else member_id
+        elem = -np.ones(x.shape, dtype=int)
+        xi = np.zeros(x.shape)
+        L = np.ones(x.shape)
         for j, tab in enumerate(self._tables):
-            sel = np.flatnonzero(self._member_id == j)
+            sel = np.flatnonzero(member_id == j)
             xs = x[sel]
             e = np.clip(np.searchsorted(tab["x0"], xs, side="right") - 1, 0, len(tab["x0"]) - 1)
             inside = (xs >= tab["x0"][0] - 1e-9) & (xs <= tab["x_end"] + 1e-9)
@@ -326,6 +328,84 @@ class ContactReader:
                             np.arange(0, 3 * n_r * k + 1, k)),
                            shape=(3 * n_r, self.structure.n_dofs))
         return ContactRows(Bh, keys, coef, x)
+
+    @property
+    def direct(self) -> bool:
+        """Whether every component is unreduced, so that a DOF key selects one coordinate."""
+        return self._direct
+
+    def load_forces(self, x0: np.ndarray, speed: float, times: np.ndarray,
+                    f: np.ndarray) -> np.ndarray:
+        """Generalised forces Σ_k f_k B_k(x_k(t))ᵀ of inputs moving at one speed.
+
+        Inputs on the same member, along the same direction and at the same position
+        (the two wheels of an axle on a girder) are combined first: their bending
+        coefficients add with Σ f and their twist coefficients with Σ f·arm, which is the
+        same sum in half the operations.
+
+        Parameters
+        ----------
+        x0 : ndarray (n_r,)
+            Position of each input at t = 0 [m].
+        speed : float
+            Speed of all inputs [m s-1]: x_k(t) = x0_k + v t.
+        times : ndarray (n_t,)
+            Instants [s].
+        f : ndarray (n_r,)
+            Force of each input along its row's direction [N].
+
+        Returns
+        -------
+        ndarray (n_t, n_q)
+            Row t: B(x(t))ᵀ f on the structure's coordinates (unreduced components only).
+        """
+        if not self._direct:
+            raise ModelError("load_forces needs unreduced components (direct DOF rows)")
+        times = np.asarray(times, dtype=float)
+        n_t = len(times)
+        n_q = self.structure.n_dofs
+        f = np.asarray(f, dtype=float)
+        at, w = [], []
+        for sel, col, val, arm, lateral, tab in self._load_groups():
+            xu, merge = np.unique(np.asarray(x0, dtype=float)[sel], return_inverse=True)
+            f_bend = np.bincount(merge, f[sel], minlength=len(xu))
+            f_twist = np.bincount(merge, f[sel] * arm, minlength=len(xu))
+            xs = xu[None, :] + speed * times[:, None]                  # (n_t, n_u)
+            e = np.clip(np.searchsorted(tab["x0"], xs, side="right") - 1, 0,
+                        len(tab["x0"]) - 1)
+            inside = (xs >= tab["x0"][0] - 1e-9) & (xs <= tab["x_end"] + 1e-9)
+            Le = tab["L"][e]
+            xi = np.clip((xs - tab["x0"][e]) / Le, 0.0, 1.0)
+            coef = beam3d.translation_coefficients(xi, Le, 1.0, lateral)    # (n_t, n_u, 6)
+            coef[..., :4] *= (f_bend * inside)[..., None]
+            coef[..., 4:] *= (f_twist * inside)[..., None]
+            w.append((coef * val[e]).reshape(-1))
+            at.append((col[e] + (np.arange(n_t) * n_q)[:, None, None]).reshape(-1))
+        return np.bincount(np.concatenate(at), np.concatenate(w),
+                           minlength=n_t * n_q).reshape(n_t, n_q)
+
+    def _load_groups(self) -> list:
+        """Inputs grouped by member and row, with the coordinates and values of the six
+        element DOFs each group's row reads, per element (for :meth:`load_forces`)."""
+        if self._groups_cache is None:
+            groups = []
+            for j, tab in enumerate(self._tables):
+                for r in (1, 2):
+                    sel = np.flatnonzero((self._member_id == j) & (self.row == r))
+                    if not sel.size:
+                        continue
+                    dofs, _ = beam3d.translation_rows(np.zeros(1), 1.0, (0.0, 0.0, 0.0),
+                                                      np.array([r]))
+                    keys = tab["keys"][:, dofs[0]]                       # (n_elem, 6)
+                    safe = np.where(keys >= 0, keys, 0)
+                    col = self._key_col[safe]
+                    ok = (keys >= 0) & (col >= 0)
+                    val = np.where(ok, self._key_val[safe], 0.0)
+                    off = self.offset[sel]
+                    arm = -off[:, 2] if r == 1 else off[:, 1]
+                    groups.append((sel, np.where(ok, col, 0), val, arm, r == 1, tab))
+            self._groups_cache = groups
+        return self._groups_cache
 
     def _dense_rows(self, part, dofs, coef):
         """Rows of the inputs through dense component transformations (reduced model):

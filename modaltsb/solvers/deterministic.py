@@ -14,6 +14,7 @@ import math
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 from typing import MutableMapping
 
 import numpy as np
@@ -31,6 +32,7 @@ from modaltsb.reduction.synthesis import Structure, build_structure
 from modaltsb.reduction.system_modes import system_modes
 from modaltsb.results import global_attrs
 from modaltsb.solvers.coupled import integrate
+from modaltsb.solvers.moving_load import integrate_loads, is_moving_load
 from modaltsb.solvers.newmark import Scheme
 from modaltsb.solvers.system import CoupledModel, Excitation, StepRecord
 from modaltsb.vehicle.stability import check_speed
@@ -322,13 +324,33 @@ def standard_outputs(rs: RunSetup, rec: StepRecord) -> dict[str, np.ndarray]:
         real or complex like the columns.  ``derailment_coefficient`` and
         ``offload_factor`` are formed from these by the caller (they are not linear).
     """
+    A_u, _, A_a, _ = rs.output_stack
+    U = None if A_u is None else A_u @ rec.u_s      # one pass over each structural state
+    Acc = None if A_a is None else A_a @ rec.a_s
+    out = structural_outputs(rs, U, Acc)
+    out.update(_contact_outputs(rs, rec))
+    return out
+
+
+def structural_outputs(rs: RunSetup, U, Acc) -> dict[str, np.ndarray]:
+    """The structural standard responses from the stacked output rows' values.
+
+    Parameters
+    ----------
+    rs : RunSetup
+        The run.
+    U, Acc : ndarray (n_u, ...), (n_a, ...) or None
+        ``A_u q`` and ``A_a q̈`` of :attr:`RunSetup.output_stack` (any trailing axes, e.g.
+        columns, or time and columns).
+
+    Returns
+    -------
+    dict
+        name → array (dims of the response…, trailing axes…).
+    """
     o = rs.outputs
+    _, sl_u, _, sl_a = rs.output_stack
     out: dict[str, np.ndarray] = {}
-    A_u, sl_u, A_a, sl_a = rs.output_stack
-    if A_u is not None:                      # one pass over each structural state
-        U = A_u @ rec.u_s
-        if A_a is not None:
-            Acc = A_a @ rec.a_s
     if "girder_z" in o:
         out["girder_disp_z"] = U[sl_u["girder_z"]]
         out["girder_disp_y"] = U[sl_u["girder_y"]]
@@ -340,6 +362,12 @@ def standard_outputs(rs: RunSetup, rec: StepRecord) -> dict[str, np.ndarray]:
         out["slab_disp_z"] = U[sl_u["slab_z"]]
     if "pier_y" in o:
         out["pier_disp_y"] = U[sl_u["pier_y"]]
+    return out
+
+
+def _contact_outputs(rs: RunSetup, rec: StepRecord) -> dict[str, np.ndarray]:
+    """Wheel forces, car-body accelerations and wheel-to-rail offsets at one instant."""
+    out: dict[str, np.ndarray] = {}
     n_ax = len(rs.axle_vehicle)
     n_col = rec.F_r.shape[1]
     P = np.zeros((n_ax, 2, n_col), rec.F_r.dtype)
@@ -377,6 +405,26 @@ class _Recorder:
         self.t.append(rec.t)
         for name, value in standard_outputs(self.rs, rec).items():
             self.data.setdefault(name, []).append(value)
+
+
+def _moving_load_record(rs: RunSetup, gravity: np.ndarray, progress=None):
+    """The standard responses of a moving-load run (:mod:`modaltsb.solvers.moving_load`) in
+    the layout of :class:`_Recorder` (arrays with time first)."""
+    A_u, _, A_a, _ = rs.output_stack
+    m = rs.model
+    h = integrate_loads(m, gravity, rs.dt, rs.n_steps, rs.scheme, A_u, A_a, progress)
+    n_t, n_col = len(h.t), len(gravity)
+    U = np.moveaxis(h.u, 0, -2) if A_u is not None else None      # (n_u, n_t, n_col)
+    Acc = np.moveaxis(h.a, 0, -2) if A_a is not None else None
+    data = {k: np.moveaxis(x, -2, 0) for k, x in structural_outputs(rs, U, Acc).items()}
+    z_s = np.zeros((m.n_s, n_col))
+    z_v = np.zeros((0, n_col))
+    z_r = np.zeros((m.n_r, n_col))
+    still = StepRecord(0.0, z_s, z_s, z_s, z_v, z_v, z_v, z_r, z_r, z_r,
+                       m.f_r[:, None] * gravity[None, :])        # F_r = γ f_r at all times
+    for k, x in _contact_outputs(rs, still).items():
+        data[k] = np.broadcast_to(x, (n_t,) + x.shape)
+    return SimpleNamespace(t=h.t, data=data)
 
 
 RESPONSE_ATTRS = {
@@ -426,7 +474,10 @@ def response_dataset(rs: RunSetup, rec, column: int = 0) -> xr.Dataset:
     t = np.array(rec.t)
     data = {}
     for name, seq in rec.data.items():
-        arr = np.stack([x[..., column] for x in seq], axis=-1)
+        if isinstance(seq, np.ndarray):          # (time, dims…, columns)
+            arr = np.moveaxis(seq[..., column], 0, -1)
+        else:
+            arr = np.stack([x[..., column] for x in seq], axis=-1)
         data[name] = (RESPONSE_DIMS[name] + ("time",), arr)
     P_static = np.concatenate([b.static_wheel_loads for b, _ in rs.vehicles])[:, :, None]
     P = data["wheel_force_z"][1]
@@ -511,9 +562,12 @@ def run_deterministic(case: Case, cache: MutableMapping | None = None,
             warnings.warn(f"analysis.dt = {case.analysis.dt} s resolves the profile's "
                           f"shortest wavelength ({2 * dx:.3g} m at {rs0.model.speed:.3g} m/s) "
                           "with fewer than 4 steps per period", stacklevel=2)
-    rec = _Recorder(rs0)
-    integrate(rs0.model, Excitation(np.ones(1), irregularity), rs0.dt, rs0.n_steps,
-              rs0.scheme, rec, progress=progress)
+    if is_moving_load(rs0.model):     # axle loads: the force history at once
+        rec = _moving_load_record(rs0, np.ones(1), progress)
+    else:
+        rec = _Recorder(rs0)
+        integrate(rs0.model, Excitation(np.ones(1), irregularity), rs0.dt, rs0.n_steps,
+                  rs0.scheme, rec, progress=progress)
     ds = response_dataset(rs0, rec)
     _warnings(ds, rs0)
     ds.attrs.update(global_attrs(case, "deterministic"))

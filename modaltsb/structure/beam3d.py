@@ -208,6 +208,68 @@ def _point_matrix(xi, L, dy, dz, derivative: int, H: np.ndarray) -> np.ndarray:
     return P
 
 
+def translation_rows(xi: np.ndarray, L, offset, row: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Row ``uy`` (row 1) or ``uz`` (row 2) of :func:`point_matrix` (derivative 0) of each
+    point, on the six element DOFs that the row reads.
+
+    Parameters
+    ----------
+    xi : array_like
+        Local coordinates s/L in [0, 1] (n points).
+    L : float or array_like
+        Element length [m].
+    offset : array_like, shape (3,) or (n, 3)
+        Offsets of the points from the axis [m] (d_x = 0).
+    row : array_like of int, shape (n,)
+        1 (lateral uy) or 2 (vertical uz) for each point.
+
+    Returns
+    -------
+    dofs : ndarray of int, shape (n, 6)
+        Element DOFs (0…11) the row reads: the bending pair of both nodes, then the two
+        twists.
+    coef : ndarray, shape (n, 6)
+        Their coefficients: ``point_matrix(xi, L, offset, 0)[k, row[k], dofs[k]]``.
+    """
+    xi, L, dy, dz = _points(xi, L, offset)
+    row = np.broadcast_to(np.asarray(row), xi.shape)
+    if np.any((row != 1) & (row != 2)):
+        raise ValueError("translation_rows: row must be 1 (uy) or 2 (uz)")
+    lateral = row == 1
+    arm = np.where(lateral, -dz[:, 0], dy[:, 0])         # uy = v − θx dz, uz = w + θx dy
+    coef = translation_coefficients(xi, L, arm, lateral)
+    dofs = np.where(lateral[:, None], np.array(_V + _TO), np.array(_W + _TO))
+    return dofs, coef
+
+
+def translation_coefficients(xi: np.ndarray, L, arm, lateral) -> np.ndarray:
+    """The six coefficients of :func:`translation_rows` for arrays of points.
+
+    Parameters
+    ----------
+    xi : ndarray
+        Local coordinates s/L in [0, 1], any shape.
+    L : float or ndarray
+        Element lengths [m], broadcast with ``xi``.
+    arm : float or ndarray
+        Lever arm of the twist: −d_z for a lateral row, d_y for a vertical row [m].
+    lateral : bool or ndarray of bool
+        True for the lateral row uy, False for the vertical row uz.
+
+    Returns
+    -------
+    ndarray, shape xi.shape + (6,)
+        Coefficients of (bending pair of node 1, bending pair of node 2, twist 1, twist 2).
+    """
+    x2 = xi * xi
+    x3 = x2 * xi
+    sign = np.where(lateral, 1.0, -1.0)                  # w nodal values (w1, -ry1, w2, -ry2)
+    sL = sign * L
+    return np.stack([1 - 3 * x2 + 2 * x3, sL * (xi - 2 * x2 + x3), 3 * x2 - 2 * x3,
+                     sL * (x3 - x2), arm * (1 - xi), arm * xi], axis=-1)
+
+
 def _hermite_d3(L) -> np.ndarray:
     L = np.asarray(L, dtype=float)
     return np.stack([12 / L**3, 6 / L**2, -12 / L**3, 6 / L**2], axis=-1)

@@ -47,7 +47,8 @@ def _rigid_case(profile, duration, dt, taper=TAPER):
         "track.kind": "rigid", "train.cars": ["trailer"], "analysis.speed_kmh": KMH,
         "analysis.dt": dt, "analysis.duration": duration, "analysis.run_in": 0.0,
         "irregularity.profile": profile, "irregularity.start": 0.0,
-        "irregularity.taper_length": taper})
+        "irregularity.taper_length": taper,
+        "analysis.resolve_hz": 20.0})     # the profiles' waves are below 5 Hz here
 
 
 def _states(case):

@@ -131,7 +131,8 @@ def test_slow_train_follows_static_influence_line():
     case = modaltsb.load_case(overrides={
         **BEAM, "train.cars": ["loads"], "vehicles.loads.kind": "axle_loads",
         "vehicles.loads.positions": positions, "vehicles.loads.loads": loads,
-        "analysis.speed_kmh": kmh, "analysis.dt": 0.5, "analysis.run_out": 1.0})
+        "analysis.speed_kmh": kmh, "analysis.dt": 0.5, "analysis.run_out": 1.0,
+        "analysis.resolve_hz": 0.5})             # quasi-static: nothing faster to resolve
     L, EI, m, f1 = _beam(case)
     v = kmh / 3.6
     ds = modaltsb.run(case)

@@ -530,11 +530,11 @@ PAPER = {
     "irregularity.spectrum": ("german_low", "the paper's German low-interference spectrum"),
     "irregularity.components": (["vertical", "alignment", "cross_level", "gauge"],
                                 "all four components, as the paper"),
-    "reduction.system_modes": ("truncated", "PEM on the system modes runs in minutes "
-                               "instead of hours (docs/random.md)"),
-    "reduction.system_cutoff_hz": (300.0, "with system modes (docs/random.md)"),
-    "reduction.system_damping": ("diagonal", "with system modes (docs/random.md)"),
-    "reduction.system_residual": ("static", "with system modes (docs/random.md)"),
+    "reduction.system_modes": ("truncated", "PEM on the system modes takes about an hour "
+                               "instead of a day; docs/random.md"),
+    "reduction.system_cutoff_hz": (300.0, "the system modes of docs/random.md"),
+    "reduction.system_damping": ("diagonal", "the system modes of docs/random.md"),
+    "reduction.system_residual": ("static", "the system modes of docs/random.md"),
 }
 
 #: Rules that tie several keys together (modaltsb.case and modaltsb.run check them).
@@ -566,7 +566,12 @@ def _toml(v) -> str:
     if isinstance(v, float):
         if math.isinf(v):
             return "inf" if v > 0 else "-inf"
-        return repr(v)
+        text = repr(v)
+        if v and not 1e-3 <= abs(v) < 1e6:            # 2.06e+11, not 206000000000.0
+            mantissa, exp = f"{v:.15e}".split("e")
+            short = f"{mantissa.rstrip('0').rstrip('.')}e{int(exp)}"
+            text = short if float(short) == v else text
+        return text if any(c in text for c in ".en") else text + ".0"
     if isinstance(v, int):
         return str(v)
     if isinstance(v, (list, tuple)):
@@ -674,24 +679,31 @@ def main(argv: list[str] | None = None) -> int:
     from modaltsb.results import command_line
 
     with command_line(["modaltsb", *argv]), _one_line_warnings():
+        error: BaseException | None = None
         try:
             return _VERBS[args.verb](args)
         except _BAD_INPUT as exc:
+            error = exc
             code, text = 2, f"error: {exc}"
         except SolverError as exc:
+            error = exc
             code, text = 1, f"run failed: {exc}"
-        except MemoryError:
+        except MemoryError as exc:
+            error = exc
             code, text = 1, ("out of memory (modaltsb describe estimates the memory of a "
                              "case)")
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:
+            error = exc
             code, text = 130, "interrupted"
         except OSError as exc:
+            error = exc
             code, text = 1, f"error: {exc}"
         except Exception as exc:              # a bug: one line, the traceback with --debug
+            error = exc
             code, text = 1, (f"internal error ({type(exc).__name__}: {exc}); --debug shows "
                              "the traceback")
-        if debug:
-            traceback.print_exc()
+        if debug and error is not None:
+            traceback.print_exception(error)
         print(f"modaltsb: {' '.join(text.split())}", file=sys.stderr, flush=True)
         return code
 

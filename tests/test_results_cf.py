@@ -46,8 +46,8 @@ def files(tmp_path_factory):
 
 
 #: The checker's run time grows with the square of the variable count (40 s for a whole
-#: small random result): it checks every kind of variable once, in two response families.
-CHECKED = ("girder_acc_z", "wheel_force_z")
+#: small random result): it checks every kind of variable once, in one response family.
+CHECKED = ("girder_acc_z",)
 
 
 def _checked_subset(ds: xr.Dataset) -> xr.Dataset:

@@ -66,17 +66,21 @@ def test_moving_load_path_equals_general_stepper(structure, integrator):
         np.testing.assert_allclose(fast[name], ref[name], rtol=1e-12, atol=1e-9)
 
 
-def test_translation_rows_are_rows_of_point_matrix():
+@pytest.mark.parametrize("derivative", [0, 1, 2])
+def test_translation_rows_are_rows_of_point_matrix(derivative):
     rng = np.random.default_rng(3)
     n = 40
     xi, L = rng.random(n), 0.5 + rng.random(n)
     off = np.c_[np.zeros(n), rng.normal(size=n), rng.normal(size=n)]
     row = rng.integers(1, 3, n)
     dofs, coef = beam3d.translation_rows(xi, L, off, row)
-    full = beam3d.point_matrix(xi, L, off, 0)[np.arange(n), row]        # (n, 12)
+    lateral = row == 1
+    arm = np.where(lateral, -off[:, 2], off[:, 1])
+    coef = beam3d.translation_coefficients(xi, L, arm, lateral, derivative)
+    full = beam3d.point_matrix(xi, L, off, derivative)[np.arange(n), row]     # (n, 12)
     rebuilt = np.zeros_like(full)
     np.put_along_axis(rebuilt, dofs, coef, 1)
-    np.testing.assert_allclose(rebuilt, full, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(rebuilt, full, rtol=0, atol=1e-14 * np.abs(full).max())
 
 
 def test_load_forces_equal_transposed_contact_rows():

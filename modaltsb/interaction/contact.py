@@ -143,6 +143,11 @@ class ContactReader:
         # uz, ry for a vertical input on the rail head; never the axial ux)
         probe = beam3d.point_matrices(np.array([0.3] * self.n_r), 0.7, self.offset)
         self._touch = np.any(probe[:, np.arange(self.n_r), self.row] != 0.0, axis=0)
+        # the six element DOFs of each input's row and the twist's lever arm
+        self._dofs6, _ = beam3d.translation_rows(np.zeros(self.n_r), 1.0, self.offset,
+                                                 self.row)
+        self._lateral = self.row == 1
+        self._arm = np.where(self._lateral, -self.offset[:, 2], self.offset[:, 1])
         self._direct = all(_is_selection(p.reduced.T) for p in structure.parts)
         if self._direct:
             self._key_col, self._key_val = self._selection_rows()
@@ -313,7 +318,10 @@ class ContactReader:
             keys[sel] = tab["keys"][elem[sel]]
             dofs[sel] = tab["dofs"][elem[sel]]
             part[sel] = tab["part"][elem[sel]]
-        coef = beam3d.point_matrices(xi, L, self.offset)[:, np.arange(n_r), self.row]
+        coef = np.zeros((3, n_r, 12))
+        for d in range(3):
+            np.put_along_axis(coef[d], self._dofs6, beam3d.translation_coefficients(
+                xi, L, self._arm, self._lateral, d), axis=1)
         keys[~self._touch] = -1               # DOFs this input's row never reads
         coef *= keys >= 0
         if self._direct:

@@ -243,8 +243,10 @@ def translation_rows(xi: np.ndarray, L, offset, row: np.ndarray
     return dofs, coef
 
 
-def translation_coefficients(xi: np.ndarray, L, arm, lateral) -> np.ndarray:
-    """The six coefficients of :func:`translation_rows` for arrays of points.
+def translation_coefficients(xi: np.ndarray, L, arm, lateral, derivative: int = 0
+                             ) -> np.ndarray:
+    """The six coefficients of :func:`translation_rows` for arrays of points, or of their
+    x-derivatives.
 
     Parameters
     ----------
@@ -256,6 +258,8 @@ def translation_coefficients(xi: np.ndarray, L, arm, lateral) -> np.ndarray:
         Lever arm of the twist: −d_z for a lateral row, d_y for a vertical row [m].
     lateral : bool or ndarray of bool
         True for the lateral row uy, False for the vertical row uz.
+    derivative : int
+        0, 1 or 2: the row of the translation or of its first or second x-derivative.
 
     Returns
     -------
@@ -263,11 +267,23 @@ def translation_coefficients(xi: np.ndarray, L, arm, lateral) -> np.ndarray:
         Coefficients of (bending pair of node 1, bending pair of node 2, twist 1, twist 2).
     """
     x2 = xi * xi
-    x3 = x2 * xi
     sign = np.where(lateral, 1.0, -1.0)                  # w nodal values (w1, -ry1, w2, -ry2)
-    sL = sign * L
-    return np.stack([1 - 3 * x2 + 2 * x3, sL * (xi - 2 * x2 + x3), 3 * x2 - 2 * x3,
-                     sL * (x3 - x2), arm * (1 - xi), arm * xi], axis=-1)
+    if derivative == 0:
+        x3 = x2 * xi
+        sL = sign * L
+        return np.stack([1 - 3 * x2 + 2 * x3, sL * (xi - 2 * x2 + x3), 3 * x2 - 2 * x3,
+                         sL * (x3 - x2), arm * (1 - xi), arm * xi], axis=-1)
+    if derivative == 1:
+        g = (6 * x2 - 6 * xi) / L
+        tw = arm / L
+        return np.stack([g, sign * (1 - 4 * xi + 3 * x2), -g, sign * (3 * x2 - 2 * xi),
+                         -tw * np.ones_like(xi), tw * np.ones_like(xi)], axis=-1)
+    if derivative == 2:
+        h = (12 * xi - 6) / (L * L)
+        z = np.zeros(np.broadcast(xi, L).shape)
+        return np.stack([h, sign * (6 * xi - 4) / L, -h, sign * (6 * xi - 2) / L, z, z],
+                        axis=-1)
+    raise ValueError(f"derivative = {derivative}: must be 0, 1 or 2")
 
 
 def _hermite_d3(L) -> np.ndarray:

@@ -184,10 +184,14 @@ class Estimate:
             f"{c.kind} × {c.count} ({c.n_dofs:,} DOFs, {c.n_interface} interface)"
             for c in self.components) or "none (rigid track)"
         out.append(f"components     {comps}")
-        coords = ("unknown until the run" if self.n_coordinates is None
-                  else f"{self.n_coordinates:,}")
+        if self.n_system_modes is not None:
+            coords = f"about {self.n_system_modes:,} system modes"
+        elif self.n_coordinates is None:
+            coords = "coordinates counted in the run"
+        else:
+            coords = f"{self.n_coordinates:,} coordinates"
         out.append(f"structure      {self.n_dofs:,} DOFs (unreduced FE model); "
-                   f"{coords} coordinates in the time integration")
+                   f"{coords} in the time integration")
         kept = [f"{c.kind} {c.n_modes}" for c in self.components if c.n_modes is not None]
         if kept:
             out.append(f"modes kept     fixed-interface modes per component: {', '.join(kept)}")

@@ -397,3 +397,17 @@ def test_isfinite_estimate_formatting():
     assert format_seconds(271) == "4 min 31 s" and format_seconds(4670) == "1 h 17 min"
     assert format_seconds(math.inf) == "forever" and format_bytes(1.19e9) == "1.19 GB"
     assert format_bytes(523e6) == "523 MB"
+
+
+def test_cost_model_constants_are_documented():
+    """docs/getting-started.md lists every constant of the cost model with its value."""
+    from pathlib import Path
+
+    from modaltsb.estimate import COST
+
+    doc = (Path(__file__).parents[1] / "docs" / "getting-started.md").read_text()
+    rows = dict(re.findall(r"^\| `(\w+)` \| ([^|]+) \|", doc, flags=re.M))
+    assert set(rows) == set(COST)
+    for name, (value, _, _) in COST.items():
+        shown = float(rows[name].replace(" ", ""))
+        assert shown == pytest.approx(value, rel=0.01), name

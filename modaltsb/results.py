@@ -257,9 +257,9 @@ def finalize(ds: xr.Dataset) -> xr.Dataset:
     standard_deviation``; ``_max``: ``time: maximum``; ``_peak``: ``time:
     maximum_absolute_value realization: mean``; ``_sample_max``: ``time:
     maximum_absolute_value``; responses in time: ``time: point``, and for random runs
-    ``realization: mean``), a ``long_name`` and (numeric variables) ``units`` where one is
-    missing, ``time_grid`` / ``wavenumber_grid`` summaries and a ``history`` line when
-    there is none.
+    ``realization: mean``), a ``long_name`` where one is missing, ``units = "1"`` on
+    integer and boolean variables without units (counts, indices, flags), the
+    ``time_grid`` / ``wavenumber_grid`` summaries and a ``history`` line when there is none.
 
     Parameters
     ----------
@@ -275,9 +275,7 @@ def finalize(ds: xr.Dataset) -> xr.Dataset:
     for name, da in ds.variables.items():
         attrs = da.attrs
         attrs.setdefault("long_name", _default_long_name(str(name)))
-        if da.dtype.kind in "iufc" and "units" not in attrs:
-            attrs["units"] = "1"
-        if da.dtype.kind == "b" and "units" not in attrs:
+        if da.dtype.kind in "iub" and "units" not in attrs:     # counts, indices, flags
             attrs["units"] = "1"
         if name not in ds.coords:
             cm = _cell_methods(str(name), da, random, ds.variables)

@@ -93,7 +93,9 @@ def _case_args(p: argparse.ArgumentParser, from_: bool = True) -> None:
 def _parser() -> argparse.ArgumentParser:
     from modaltsb import __version__
 
-    p = argparse.ArgumentParser(prog="modaltsb", description=__doc__.split("\n")[0],
+    p = argparse.ArgumentParser(prog="modaltsb",
+                                description="Modal train-slab track-bridge dynamics: runs, "
+                                            "estimates, modes, reports, figures, exports.",
                                 epilog="modaltsb VERB --help shows each verb with examples")
     p.add_argument("--debug", action="store_true", help="show the traceback of an error")
     p.add_argument("--version", action="version", version=f"modaltsb {__version__}",

@@ -2,7 +2,7 @@
 
     python benchmarks/performance.py [--only KEY ...] [--repeat N] [--full]
 
-KEY: deterministic, deterministic-cb, pem, monte-carlo, two-span-pem, hslm.
+KEY: deterministic, deterministic-cb, pem, monte-carlo, two-span-pem, hslm, hslm-modal.
 
 Every run happens in a fresh child process, so that its peak memory (``ru_maxrss`` of the
 child, from the OS) is its own; wall times are medians over ``--repeat`` runs.  Without
@@ -31,6 +31,8 @@ from modaltsb.solvers.deterministic import setup
 spec = json.loads(sys.argv[1])
 case = modaltsb.load_case(overrides=spec["overrides"])
 cache = {}
+if spec.get("warm"):          # the structure's reduction cached, as in a sweep
+    modaltsb.run(case, cache)
 t0 = time.perf_counter()
 ds = modaltsb.run(case, cache)
 wall = time.perf_counter() - t0
@@ -69,6 +71,15 @@ HSLM = {"track.kind": "none", "bridge.supports": "rigid", "train.cars": ["hslm_a
         "approach.length_before": 0.0, "approach.length_after": 0.0,
         "analysis.run_in": 0.0, "analysis.speed_kmh": 300.0}
 
+#: HSLM-A1 on the bridge's system modes to 500 Hz (classical damping: diagonal), the
+#: eigensolution cached as in a sweep; its error against the FE run is in
+#: docs/performance.md.
+HSLM_MODAL = {**HSLM, "reduction.system_modes": "truncated",
+              "reduction.system_damping": "diagonal", "reduction.system_cutoff_hz": 500.0}
+
+#: Targets whose structure's reduction is cached before the timed run.
+WARM = {"hslm-modal"}
+
 #: key: (description, overrides, target seconds, target MB or None, fraction of the
 #: crossing run when not --full; 0: always whole)
 TARGETS = {
@@ -80,12 +91,14 @@ TARGETS = {
     "monte-carlo": ("default Monte Carlo N = 200, exact FE",
                     {**EXACT, "analysis.method": "monte_carlo"}, 300.0, None, 0.02),
     "two-span-pem": ("2-span one-motor-car PEM", TWO_SPAN_PEM, 60.0, None, 0.05),
-    "hslm": ("HSLM-A1 over 9 spans", HSLM, 1.0, None, 0.0),
+    "hslm": ("HSLM-A1 over 9 spans, exact FE", HSLM, 1.0, None, 0.0),
+    "hslm-modal": ("HSLM-A1 over 9 spans, system modes to 500 Hz (cached)", HSLM_MODAL, 1.0,
+                   None, 0.0),
 }
 
 
-def _child(overrides: dict, full_case: dict | None = None) -> dict:
-    spec = {"overrides": overrides, "full_case": full_case}
+def _child(overrides: dict, full_case: dict | None = None, warm: bool = False) -> dict:
+    spec = {"overrides": overrides, "full_case": full_case, "warm": warm}
     out = subprocess.run([sys.executable, "-c", _CHILD, json.dumps(spec)],
                          capture_output=True, text=True)
     if out.returncode:
@@ -100,7 +113,8 @@ def measure(name: str, full: bool, repeat: int) -> dict:
     extrapolated = not full and fraction > 0
     if extrapolated:
         short["analysis.duration"] = _short_duration(overrides, fraction)
-    runs = [_child(short, overrides if extrapolated else None) for _ in range(repeat)]
+    runs = [_child(short, overrides if extrapolated else None, name in WARM)
+            for _ in range(repeat)]
     wall = statistics.median(r["wall_s"] for r in runs)
     row = dict(runs[0], wall_s=wall, name=name, target_s=t_target, target_mb=mb_target,
                extrapolated=extrapolated)

@@ -573,6 +573,5 @@ def run_deterministic(case: Case, cache: MutableMapping | None = None,
     ds.attrs.update(global_attrs(case, "deterministic"))
     ds.attrs.update({"dt": rs0.dt, "speed": rs0.model.speed,
                      "integrator": case.analysis.integrator,
-                     "n_structural_coordinates": 0 if rs0.structure is None
-                     else rs0.structure.n_dofs})
+                     "n_structural_coordinates": rs0.model.n_s})     # modes when modal
     return ds

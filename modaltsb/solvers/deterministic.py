@@ -13,7 +13,6 @@ import dataclasses
 import math
 import warnings
 from dataclasses import dataclass
-from pathlib import Path
 from types import SimpleNamespace
 from typing import MutableMapping
 
@@ -27,7 +26,7 @@ from modaltsb.case import Case
 from modaltsb.conventions import SIDES
 from modaltsb.errors import CaseError
 from modaltsb.interaction.contact import ContactReader
-from modaltsb.interaction.irregularity import COMPONENTS, Modulation, rail_map
+from modaltsb.interaction.irregularity import COMPONENTS, Modulation, rail_map, read_profile
 from modaltsb.reduction.synthesis import Structure, build_structure
 from modaltsb.reduction.system_modes import system_modes
 from modaltsb.results import global_attrs
@@ -116,22 +115,6 @@ def _output_rows(case: Case, S: Structure | None) -> dict:
     return out
 
 
-def _read_profile(path: str) -> np.ndarray:
-    """The rows (x, vertical, alignment, cross_level, gauge) of a profile CSV, checked."""
-    p = Path(path)
-    if not p.is_file():
-        raise CaseError(f"irregularity.profile = {path!r}: file not found")
-    try:
-        data = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
-    except ValueError as exc:
-        raise CaseError(f"irregularity.profile = {path!r}: not a CSV of 5 numeric columns "
-                        f"with one header line ({exc})") from None
-    if data.shape[1] != 5 or data.shape[0] < 4 or np.any(np.diff(data[:, 0]) <= 0):
-        raise CaseError(f"irregularity.profile = {path!r}: need ≥ 4 rows of x (increasing), "
-                        "vertical, alignment, cross_level, gauge")
-    return data
-
-
 def profile_excitation(path: str, modulation: Modulation, side: np.ndarray,
                        direction: np.ndarray):
     """Irregularity callable of a deterministic profile CSV (x and the four components).
@@ -156,7 +139,7 @@ def profile_excitation(path: str, modulation: Modulation, side: np.ndarray,
     float
         The smallest sampling interval of the profile [m].
     """
-    data = _read_profile(path)
+    data = read_profile(path)
     spline = CubicSpline(data[:, 0], data[:, 1:], axis=0, extrapolate=False)
     d1, d2 = spline.derivative(1), spline.derivative(2)
     Rm = rail_map(COMPONENTS)                                   # (4, 4)
@@ -249,7 +232,7 @@ def setup(case: Case, cache: MutableMapping | None = None,
     start = lead + 2.0 if case.irregularity.start == "auto" else case.irregularity.start
     modulation = Modulation(start, case.irregularity.taper_length)
     if case.irregularity.profile:      # the profile's sampling is an excitation band too
-        dx = float(np.min(np.diff(_read_profile(case.irregularity.profile)[:, 0])))
+        dx = float(np.min(np.diff(read_profile(case.irregularity.profile)[:, 0])))
         f_excitation = max(f_excitation, v / (2 * dx))
     dt = time_step(case, f_excitation)
     n_steps = max(1, int(math.ceil(duration / dt - 1e-9)))

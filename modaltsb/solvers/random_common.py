@@ -33,10 +33,10 @@ from scipy.special import ndtr
 from modaltsb.case import Case
 from modaltsb.errors import CaseError
 from modaltsb.interaction.irregularity import (
-    TabulatedSpectrum,
     WavenumberGrid,
     check_band,
     rail_map,
+    read_psd_table,
     spectrum,
     wavenumber_grid,
 )
@@ -159,7 +159,7 @@ def irregularity_spectra(case: Case) -> dict:
     out = {}
     for c in ir.components:
         if ir.spectrum == "table":
-            s = TabulatedSpectrum.from_csv(ir.table, component=c)
+            s = read_psd_table(ir.table, component=c)
         else:
             s = spectrum(ir.spectrum, c)
         check_band(s, ir.wavelength_min, ir.wavelength_max, ir.allow_extrapolation)

@@ -313,6 +313,9 @@ def test_convergence_is_log_log_one_line_per_response(mpl):
             np.testing.assert_allclose(line.get_ydata(), np.where(e > 0, e, np.nan))
         assert {t.get_text() for t in ax.texts} == {"girder_acc_z", "wheel_force_z",
                                                     "carbody_acc_z"}
+    fig = plots.figure(ds, "convergence", "wheel_force_z")
+    assert all([line.get_label() for line in ax.lines] == ["wheel_force_z"]
+               for ax in fig.axes)
 
 
 # --------------------------------------------------------------------------- refusals

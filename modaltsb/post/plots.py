@@ -221,8 +221,8 @@ def _matplotlib():
         import matplotlib  # noqa: F401
         import matplotlib.figure  # noqa: F401
     except ImportError as err:
-        raise ImportError("figures need matplotlib, an optional extra: "
-                          "pip install modaltsb[plot]") from err
+        raise ModuleNotFoundError("figures need matplotlib, an optional extra: "
+                                  "pip install modaltsb[plot]", name="matplotlib") from err
 
 
 def _as_dataset(ds) -> xr.Dataset:
@@ -327,7 +327,8 @@ def _applies(ds, kind, name, other) -> bool:
 def _jobs(ds, kind, names, other) -> list[tuple]:
     """(response, selection, file stem) of every figure of ``kind``."""
     if kind == "convergence":
-        return [(None, {}, "convergence")] if _applies(ds, kind, None, other) else []
+        with_errors = [n for n in names if _convergence_vars(ds, n)]
+        return [(with_errors, {}, "convergence")] if with_errors else []
     out = []
     for n in names:
         if not _applies(ds, kind, n, other):
@@ -359,12 +360,12 @@ def _select(da: xr.DataArray, sel: dict, name: str) -> xr.DataArray:
     return da.sel(picked) if picked else da
 
 
-def _check_sel(ds, name, sel, allowed=ELEMENT_DIMS) -> None:
-    """Refuse selection keys that are no dim of the response's variables."""
+def _check_sel(ds, name, sel) -> None:
+    """Refuse selection keys that are neither element nor swept dims of the response."""
     dims = set()
     for v in _forms(ds, name):
         dims.update(ds[v].dims)
-    ok = [d for d in dims if d in allowed or d not in _NOT_SWEPT]
+    ok = [d for d in dims if d in ELEMENT_DIMS or d not in _NOT_SWEPT]
     bad = [k for k in sel if k not in ok]
     if bad:
         raise TypeError(f"{bad[0]!r} is not a dim of {name}; it has "
@@ -712,7 +713,8 @@ def _draw_std(ds, name, sel):
         if side is not None:
             ax.set_title(f"{side} rail" if line_dim != "wheelset" else f"{side} wheel",
                          fontsize=10, loc="left")
-        ax.grid(not mapped, lw=0.3, alpha=0.6)
+        if not mapped:
+            ax.grid(True, lw=0.3, alpha=0.6)
     axes[-1].set_xlabel(_time_label(ds))
     if mapped:              # one colour scale for every panel
         fig.colorbar(mesh, ax=list(axes), pad=0.01).set_label(f"σ [{units}]")
@@ -974,11 +976,14 @@ def _plain_log(axis) -> None:
 
 
 def _draw_convergence(ds, name, sel):
-    """Relative errors against the number of coordinates, log–log, one line per response."""
+    """Relative errors against the number of coordinates, log–log, one line per response
+    (``name``: one response, a list of them, or None for every response with errors)."""
     if sel:
         raise TypeError(f"convergence figures take no selection, got {', '.join(sel)}")
-    names = [name] if name is not None else [n for n in _present(ds)
-                                             if _convergence_vars(ds, n)]
+    if name is None:
+        names = [n for n in _present(ds) if _convergence_vars(ds, n)]
+    else:
+        names = [name] if isinstance(name, str) else list(name)
     suffixes = [s for s in CONVERGENCE_ERRORS
                 if any(n + s in ds.data_vars for n in names)]
     if "n_coordinates" in ds.variables:
@@ -1024,5 +1029,5 @@ def _draw_convergence(ds, name, sel):
     for ax, items in labels_of:
         _direct_labels(ax, items, at_end=True)
     _title(fig, ds, "Convergence: relative error against the number of coordinates"
-           + (f" ({name})" if name is not None else ""))
+           + (f" ({names[0]})" if len(names) == 1 else ""))
     return fig

@@ -323,11 +323,14 @@ def deck_cutoff(case) -> tuple[float, float, float]:
     return f1, f3, max(30.0, 1.5 * f1, f3)
 
 
-def butterworth_gain(f, cutoff_hz: float, order: int = FILTER_ORDER) -> np.ndarray:
+def butterworth_gain(f, cutoff_hz: float, order: int = FILTER_ORDER,
+                     dt: float | None = None) -> np.ndarray:
     """Power gain of the zero-phase Butterworth low-pass of :func:`lowpass`.
 
-    Forward and backward, the magnitude is |H|² with |H|² = 1/(1 + (f/f_c)^(2n)), so the
-    power gain is |H|⁴.
+    Forward and backward, the magnitude is |H|², so the power gain is |H|⁴, with
+    |H|² = 1/(1 + (f/f_c)^(2n)) for the analog filter and, for the digital filter of
+    :func:`lowpass` at sampling interval Δt (bilinear transform, pre-warped at f_c),
+    |H|² = 1/(1 + (tan(π f Δt)/tan(π f_c Δt))^(2n)) below the Nyquist frequency.
 
     Parameters
     ----------
@@ -337,14 +340,25 @@ def butterworth_gain(f, cutoff_hz: float, order: int = FILTER_ORDER) -> np.ndarr
         f_c [Hz].
     order : int
         n.
+    dt : float, optional
+        Sampling interval Δt [s] of the digital filter; None: the analog gain.
 
     Returns
     -------
     numpy.ndarray
-        |H(f)|⁴ [1].
+        |H(f)|⁴ [1]; 1 where :func:`lowpass` leaves the samples unchanged (f_c at or above
+        0.99 × the Nyquist frequency), 0 at and above the Nyquist frequency otherwise.
     """
     f = np.abs(np.asarray(f, dtype=float))
-    return 1.0 / (1.0 + (f / cutoff_hz) ** (2 * order)) ** 2
+    if dt is None:
+        r = f / cutoff_hz
+    else:
+        if cutoff_hz >= 0.99 * 0.5 / dt:
+            return np.ones_like(f)
+        with np.errstate(invalid="ignore"):
+            r = np.where(f * dt < 0.5, np.tan(math.pi * np.minimum(f * dt, 0.5 - 1e-12))
+                         / math.tan(math.pi * cutoff_hz * dt), np.inf)
+    return 1.0 / (1.0 + r ** (2 * order)) ** 2
 
 
 def lowpass(y, dt: float, cutoff_hz: float, order: int = FILTER_ORDER) -> np.ndarray:
@@ -555,7 +569,7 @@ def _deck_pem_filtered(ds, name, fc, dt, quantity, units, limit, source, filt, n
     v = float(ds.attrs["speed"])
     Om, dOm = ds.wavenumber.values, ds.wavenumber_width.values
     f = v * Om / (2 * math.pi)
-    w = (butterworth_gain(f, fc) * dOm).reshape((-1,) + (1,) * (S.ndim - 1))
+    w = (butterworth_gain(f, fc, dt=dt) * dOm).reshape((-1,) + (1,) * (S.ndim - 1))
     var = np.sum(S * w, axis=0)
     var_dot = np.sum(S * w * ((2 * math.pi * f) ** 2).reshape(w.shape), axis=0)
     lam1 = np.sum(S * w * (2 * math.pi * f).reshape(w.shape), axis=0)

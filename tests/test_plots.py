@@ -291,10 +291,13 @@ def test_sweep_draws_the_largest_element_against_the_longer_swept_dim(mpl):
         assert {t.get_text() for t in ax.texts} == {"damping = 0.01", "damping = 0.02"}
         assert "[mm]" in ax.get_ylabel()
     assert "[km h⁻¹]" in fig.axes[-1].get_xlabel()
-    one = sweep_dataset(two_dims=False)
+    assert fig.axes[0].get_title(loc="left").startswith("max over time of |mean| + 3σ")
+    one = sweep_dataset(two_dims=False)[["rail_disp_z_max"]]          # a deterministic sweep
     fig = plots.figure(one, "sweep", "rail_disp_z", side="left")
-    np.testing.assert_allclose(fig.axes[0].lines[0].get_ydata(),
+    (ax,) = fig.axes
+    np.testing.assert_allclose(ax.lines[0].get_ydata(),
                                one.rail_disp_z_max.sel(side="left").max("span") * 1e3)
+    assert ax.get_title(loc="left") == "max over time of |y|, largest over the spans"
 
 
 def test_convergence_is_log_log_one_line_per_response(mpl):

@@ -40,8 +40,8 @@ RESPONSES = ("carbody_acc_z", "carbody_acc_y", "wheel_force_z", "wheel_force_y",
 ELEMENT_DIMS = ("span", "pier", "car", "wheelset", "side")
 
 #: Dimensions that are neither elements nor swept values.
-_NOT_SWEPT = ELEMENT_DIMS + ("time", "psd_time", "wavenumber", "component", "sample",
-                             "truncation")
+_NOT_SWEPT = ELEMENT_DIMS + ("time", "step", "psd_time", "wavenumber", "component",
+                             "sample", "truncation")
 
 #: Statistics of a sweep result: suffix → what the value is.
 SWEEP_STATISTICS = {
@@ -942,7 +942,8 @@ def _draw_sweep(ds, name, sel):
                     i = np.flatnonzero(ok)[-1]
                     items.append((x[i], yv[i], text, colour))
             labels_of.append((ax, items))
-        ax.set_title(SWEEP_STATISTICS[suffix] + _over_text(over), fontsize=10, loc="left")
+        ax.set_title(_sweep_statistic(ds, name, suffix) + _over_text(over), fontsize=10,
+                     loc="left")
         if not numeric:
             ax.set_xticks(x, [str(v) for v in x_labels])
         ax.set_ylabel(_axis_label(long if suffix != "_std_max" else f"σ of the {long}",
@@ -956,6 +957,16 @@ def _draw_sweep(ds, name, sel):
     fixed = ", ".join(f"{k} = {v}" for k, v in chosen.items())
     _title(fig, ds, f"{_cap(long)} against {x_long}" + (f" ({fixed})" if fixed else ""))
     return fig
+
+
+def _sweep_statistic(ds: xr.Dataset, name: str, suffix: str) -> str:
+    """What a sweep variable is: ``max over time of |mean| + 3σ`` for random runs, ``max
+    over time of |y|`` for ``<name>_max`` of deterministic runs (no ``<name>_std_max``)."""
+    if suffix == "_max":
+        if f"{name}_std_max" not in ds.data_vars:
+            return "max over time of |y|"
+        return f"max over time of |mean| + {_k(ds, name):g}σ"
+    return SWEEP_STATISTICS[suffix]
 
 
 def _over_text(dims) -> str:

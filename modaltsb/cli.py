@@ -456,8 +456,9 @@ def _post(module: str, name: str):
 
 
 def _missing(package: str | None) -> str:
-    extra = {"matplotlib": "plot", "openpyxl": "xlsx", "pandas": "export"}.get(package or "")
-    hint = f" (pip install 'modaltsb[{extra}]' or pip install {package})" if extra else ""
+    extra = {"matplotlib": "plot", "openpyxl": "xlsx"}.get(package or "")
+    hint = (f" (pip install 'modaltsb[{extra}]' or pip install {package})" if extra
+            else f" (pip install {package})")
     return f"this needs the Python package {package!r}, which is not installed{hint}"
 
 
@@ -468,6 +469,8 @@ def _call_post(fn, *a, **k):
         if exc.name and not exc.name.startswith("modaltsb"):
             raise UsageError(_missing(exc.name)) from None
         raise
+    except ImportError as exc:                    # an optional package, named by the module
+        raise UsageError(str(exc)) from None
 
 
 def _report(args) -> int:
@@ -478,7 +481,7 @@ def _report(args) -> int:
     if path is None and args.format == "html":
         path = Path(args.result).with_name(Path(args.result).stem + "-report.html").name
     if path is None:
-        sys.stdout.write(text if text.endswith("\n") else text + "\n")
+        sys.stdout.write(text.rstrip("\n") + "\n")
         return 0
     print(f"# wrote {_write_text(text, path, args.force)}")
     return 0
@@ -505,11 +508,24 @@ def _plot(args) -> int:
     return 0
 
 
+def _export_targets(path: Path, format: str, time_histories: bool) -> list[Path]:
+    """The files :func:`modaltsb.post.export.export` writes for ``path`` (that exist now,
+    for the time histories, whose families depend on the result)."""
+    if format == "xlsx":
+        return [path if path.suffix == ".xlsx" else path.with_name(path.name + ".xlsx")]
+    stem = path.with_suffix("") if path.suffix == ".csv" else path
+    out = [stem.with_name(f"{stem.name}_{t}.csv") for t in ("case", "verdicts", "summary")]
+    if time_histories:
+        out += sorted(stem.parent.glob(f"{stem.name}_time_*.csv"))
+    return out
+
+
 def _export(args) -> int:
     ds = _open(args.result)
     path = Path(args.output) if args.output else \
         Path(Path(args.result).stem + "." + args.format)
-    check_output_path(path, args.force)
+    for target in _export_targets(path, args.format, args.time):
+        check_output_path(target, args.force)
     export = _post("export", "export")
     paths = _call_post(export, ds, path, args.format, time_histories=args.time)
     for p in paths:

@@ -373,10 +373,10 @@ def test_post_verbs_refuse_bad_input(result, tmp_path, capsys, stand_ins):
     assert "does not exist" in line
     line = one_line_error(capsys, main(["plot", str(result), "--response", "girder_acc"]))
     assert "'girder_acc' is not a variable" in line and "girder_acc_z" in line
-    (tmp_path / "x.csv").write_text("old")
+    (tmp_path / "x_verdicts.csv").write_text("old")        # a file that export would write
     line = one_line_error(capsys, main(["export", str(result), "--format", "csv", "-o",
                                         str(tmp_path / "x.csv")]))
-    assert "exists" in line and "export" not in stand_ins
+    assert "x_verdicts.csv' exists" in line and "export" not in stand_ins
 
 
 def test_missing_optional_package_is_named(result, capsys, monkeypatch):
@@ -411,3 +411,47 @@ def test_cost_model_constants_are_documented():
     for name, (value, _, _) in COST.items():
         shown = float(rows[name].replace(" ", ""))
         assert shown == pytest.approx(value, rel=0.01), name
+
+
+# ------------------------------------------------------------------ the real post modules
+def test_report_verb_with_the_report_module(result, tmp_path, capsys):
+    from modaltsb.post.report import report
+
+    capsys.readouterr()
+    ds = open_result(result)
+    assert main(["report", str(result)]) == 0
+    assert capsys.readouterr().out == report(ds, "text").rstrip("\n") + "\n"
+    csv = tmp_path / "r.csv"
+    assert main(["report", str(result), "--format", "csv", "-o", str(csv)]) == 0
+    assert csv.read_text() == report(ds, "csv")
+    line = one_line_error(capsys, main(["report", str(result), "--format", "csv", "-o",
+                                        str(csv)]))
+    assert "exists: use --force" in line
+
+
+def test_plot_verb_with_the_plots_module(result, tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    capsys.readouterr()
+    figs = tmp_path / "figs"
+    assert main(["plot", str(result), "--response", "girder_acc_z", "-o", str(figs)]) == 0
+    written = [line.removeprefix("# wrote ") for line in capsys.readouterr().out.splitlines()]
+    assert written and all(p.startswith(str(figs)) for p in written)
+    for p in written:
+        with open(p, "rb") as f:
+            assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_export_verb_with_the_export_module(result, tmp_path, capsys):
+    capsys.readouterr()
+    base = tmp_path / "tables" / "r.csv"
+    assert main(["export", str(result), "--format", "csv", "-o", str(base)]) == 0
+    names = sorted(p.name for p in base.parent.iterdir())
+    assert names == ["r_case.csv", "r_summary.csv", "r_verdicts.csv"]
+    line = one_line_error(capsys, main(["export", str(result), "--format", "csv", "-o",
+                                        str(base)]))
+    assert "r_case.csv' exists" in line
+    assert main(["export", str(result), "--format", "csv", "-o", str(base), "--force"]) == 0
+    pytest.importorskip("openpyxl")
+    book = tmp_path / "r.xlsx"
+    assert main(["export", str(result), "--format", "xlsx", "-o", str(book)]) == 0
+    assert book.read_bytes()[:2] == b"PK"                     # a zip container

@@ -1,22 +1,28 @@
 """Reduced (Craig–Bampton + static rail enrichment) against unreduced, per response.
 
-Prints, for a ladder of fixed-interface cut-offs, the max difference of every standard
-response relative to the unreduced response's range, on one 10 m span of slab track with one
-trailer car at 300 km/h over a smooth four-component profile, plus the wall time of each run.
+A call of :func:`modaltsb.convergence.convergence` (``docs/convergence.md``): for a ladder
+of fixed-interface cut-offs, the relative error of every standard response against the
+unreduced FE model, max over time and elements of |y − y_ref| / max |y_ref|, with the
+coordinates, wall time and peak memory of each run, on one 10 m span of slab track with one
+trailer car at 300 km/h over a smooth four-component profile (a deterministic run: the
+mean is the time history itself).
 
-    python benchmarks/reduction_convergence.py [--cutoffs 50 200 400 800]
+    python benchmarks/reduction_convergence.py [--cutoffs 50 200 400 800] [-o conv.nc]
+
+The same from the command line: ``modaltsb convergence --cutoff 50,200,400,800`` with the
+case keys below as ``--set`` and the profile as ``irregularity.profile``.
 """
 
 from __future__ import annotations
 
 import argparse
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
 import modaltsb
+from modaltsb.convergence import convergence, convergence_table
 
 CASE = {
     "bridge.n_spans": 1, "bridge.span_length": 10.0, "bridge.girder_elements": 4,
@@ -39,34 +45,34 @@ def _profile(folder: Path) -> str:
     return str(path)
 
 
-def main(cutoffs=(50.0, 200.0, 400.0, 800.0)) -> dict:
-    """Run the ladder and print the table; returns {cutoff: {response: error}}."""
+def main(cutoffs=(50.0, 200.0, 400.0, 800.0), output: str | None = None):
+    """Run the ladder against the unreduced model and print the table.
+
+    Parameters
+    ----------
+    cutoffs : sequence of float
+        Fixed-interface mode cut-offs [Hz].
+    output : str, optional
+        netCDF file for the convergence dataset.
+
+    Returns
+    -------
+    xarray.Dataset
+        The convergence dataset (``modaltsb.convergence.convergence``).
+    """
     with tempfile.TemporaryDirectory() as tmp:
-        base = {**CASE, "irregularity.profile": _profile(Path(tmp))}
-
-        def run(**kw):
-            t0 = time.perf_counter()
-            ds = modaltsb.run(modaltsb.load_case(overrides={**base, **kw}))
-            return ds, time.perf_counter() - t0
-
-        full, t_full = run(**{"reduction.method": "none"})
-        names = [n for n in full.data_vars if "time" in full[n].dims]
-        table, times, sizes = {}, {}, {}
-        for c in cutoffs:
-            ds, times[c] = run(**{"reduction.cutoff_hz": float(c)})
-            sizes[c] = ds.attrs["n_structural_coordinates"]
-            table[c] = {n: float(np.abs(ds[n] - full[n]).max() / (full[n].max() - full[n].min()))
-                        for n in names}
-    print(f"unreduced: {full.attrs['n_structural_coordinates']} coordinates, {t_full:.1f} s")
-    print(f"{'response':24s}" + "".join(f"{c:>10g} Hz" for c in cutoffs))
-    for n in names:
-        print(f"{n:24s}" + "".join(f"{table[c][n]:13.2e}" for c in cutoffs))
-    print(f"{'coordinates':24s}" + "".join(f"{sizes[c]:13d}" for c in cutoffs))
-    print(f"{'wall time [s]':24s}" + "".join(f"{times[c]:13.1f}" for c in cutoffs))
-    return table
+        case = modaltsb.load_case(overrides={**CASE, "irregularity.profile": _profile(Path(tmp))})
+        ds = convergence(case, cutoff_hz=list(cutoffs), reference="none", log=print)
+    print(convergence_table(ds), end="")
+    if output:
+        from modaltsb.results import write_netcdf
+        print(f"# wrote {write_netcdf(ds, output)}")
+    return ds
 
 
 if __name__ == "__main__":
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--cutoffs", type=float, nargs="+", default=[50.0, 200.0, 400.0, 800.0])
-    main(tuple(p.parse_args().cutoffs))
+    p.add_argument("-o", "--output", help="write the convergence dataset to this file")
+    a = p.parse_args()
+    main(tuple(a.cutoffs), a.output)

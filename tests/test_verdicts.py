@@ -356,3 +356,23 @@ def test_pem_run_car_body_verdicts():
     for Sk, sk in zip(S, sig):
         W = sperling_from_psd(Sk, ds.wavenumber_width.values, ds.wavenumber.values, v_, "z")
         assert W <= sperling_bound_from_std(sk, "z") * (1 + 1e-12)
+
+
+def test_without_a_case_and_without_a_car_body():
+    """No ``case`` attribute: the stricter ballasted deck limit, no filter, the default
+    8 mm flange clearance, each said in the note.  NaN car-body accelerations (axle-load
+    vehicles) give no car-body or Sperling verdict."""
+    t = np.linspace(0, 1, 101)                          # the time grid of wheels()
+    ds = wheels(girder_acc_z=(("span", "time"), 4.0 * np.sin(TWO_PI * 3.25 * t)[None],
+                              "m s-2"),
+                carbody_acc_z=(("car", "time"), np.full((1, 101), np.nan), "m s-2"),
+                carbody_acc_y=(("car", "time"), np.full((1, 101), np.nan), "m s-2"))
+    del ds.attrs["case"]
+    v = by_check(ds)
+    (deck,) = v["deck_acceleration"]
+    assert deck.limit == 3.5 and deck.filter == "none" and "no case attribute" in deck.note
+    assert deck.value == pytest.approx(4.0, rel=1e-3) and deck.status == "fail"
+    (fl,) = v["flange_contact"]
+    assert fl.limit == 0.008 and "default flange clearance" in fl.note
+    assert not {"carbody_acc_z", "carbody_acc_y", "sperling_z", "sperling_y"} & set(v)
+    assert math.isnan(sperling_index([np.nan], [2.0], "z"))

@@ -195,10 +195,12 @@ def sperling_index(amplitude, f, direction: str) -> float:
     Returns
     -------
     float
-        W [1] (0 for no harmonic in the band).
+        W [1] (0 for no harmonic in the band; NaN for a NaN amplitude).
     """
     a = 100.0 * np.abs(np.asarray(amplitude, dtype=float))          # cm s-2
     f = np.asarray(f, dtype=float)
+    if not np.all(np.isfinite(a)):
+        return math.nan
     band = (f >= SPERLING_BAND[0]) & (f <= SPERLING_BAND[1])
     total = float(np.sum(a[band] ** 3 * sperling_weighting(f[band], direction) / f[band]))
     return 0.896 * total ** 0.1 if total > 0 else 0.0
@@ -550,8 +552,12 @@ def _deck(ds, method, case, cutoff, case_note) -> list[dict]:
         out += _deck_pem_filtered(ds, name, fc, dt, quantity, units, limit, source,
                                   filt_text, note)
         return out
-    why = ("Monte Carlo keeps no sample time histories" if method == "monte_carlo" else
-           f"the result has no {psd} (add 'girder_acc_z' to output.psd)")
+    if fc is None:
+        why = case_note
+    elif method == "monte_carlo":
+        why = "Monte Carlo keeps no sample time histories"
+    else:
+        why = f"the result has no {psd} (add 'girder_acc_z' to output.psd)"
     for label, da in _statistics(ds, name, method):
         value, where = _extreme(ds, da)
         out.append(_record("deck_acceleration", quantity, name, label, where, value, units,
@@ -687,7 +693,7 @@ def _wheels(ds, method) -> list[dict]:
     return out
 
 
-def _warnings(ds, method, case) -> list[dict]:
+def _warnings(ds, method, case, case_note) -> list[dict]:
     out = []
     if "wheel_force_z" in ds:
         _, units, source = LIMITS["contact_loss"]
@@ -703,8 +709,8 @@ def _warnings(ds, method, case) -> list[dict]:
                                "wheel_force_z", stat, where, value, units, 0.0, source,
                                comparison=">", note="contact loss: the linear model is "
                                "not valid where this fails"))
-    if "wheel_rail_offset_y" in ds and case is not None:
-        from modaltsb.vehicle.train import vehicle_spec
+    if "wheel_rail_offset_y" in ds:
+        from modaltsb.vehicle.train import FLANGE_CLEARANCE, vehicle_spec
 
         _, units, source = LIMITS["flange_contact"]
         e = np.abs(ds.wheel_rail_offset_y)
@@ -714,9 +720,15 @@ def _warnings(ds, method, case) -> list[dict]:
             e = e + WARNING_K * ds.wheel_rail_offset_y_std
             stat = f"max over time of |mean e| + {WARNING_K:g} sigma_e"
         emax = e.max("time")
-        names = list(case.train.cars)
-        clearance = np.array([vehicle_spec(case, names[int(c) - 1])[2]
-                              for c in ds.wheelset_car.values])
+        if case is not None:
+            names = list(case.train.cars)
+            clearance = np.array([vehicle_spec(case, names[int(c) - 1])[2]
+                                  for c in ds.wheelset_car.values])
+            note = "flange contact is outside the linear model"
+        else:
+            clearance = np.full(ds.sizes["wheelset"], FLANGE_CLEARANCE)
+            note = (f"the default flange clearance {FLANGE_CLEARANCE:g} m ({case_note}); "
+                    "flange contact is outside the linear model")
         ratio = emax / xr.DataArray(clearance, dims=("wheelset",))
         _, where = _extreme(ds, ratio)
         idx = np.unravel_index(int(np.nanargmax(ratio.values)), ratio.shape)
@@ -724,7 +736,7 @@ def _warnings(ds, method, case) -> list[dict]:
         out.append(_record("flange_contact", "lateral wheel-to-rail offset within the "
                            "flange clearance", "wheel_rail_offset_y", stat, where,
                            float(emax.values[idx]), units, float(clearance[j]), source,
-                           note="flange contact is outside the linear model"))
+                           note=note))
     return out
 
 
@@ -757,7 +769,7 @@ def verdict_records(ds: xr.Dataset, comfort: str = "good",
     method = _method(ds)
     case, case_note = result_case(ds)
     rows = (_deck(ds, method, case, deck_cutoff_hz, case_note) + _carbody(ds, method, comfort)
-            + _sperling(ds, method) + _wheels(ds, method) + _warnings(ds, method, case))
+            + _sperling(ds, method) + _wheels(ds, method) + _warnings(ds, method, case, case_note))
     return [Verdict(**r) for r in rows]
 
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import os
 import sys
 import time
 import tomllib
@@ -279,8 +280,14 @@ class _Progress:
             except ImportError:
                 self.bar = False
             else:
+                try:                               # a pseudo-terminal may report 0 columns
+                    wide = os.get_terminal_size(sys.stderr.fileno()).columns > 0
+                except (OSError, ValueError):
+                    wide = False
                 self.bar = tqdm(total=total, desc=self.label, unit="step", file=sys.stderr,
-                                dynamic_ncols=True, mininterval=0.5, smoothing=0.05)
+                                dynamic_ncols=wide, ncols=None if wide else 80,
+                                nrows=None if wide else 20,
+                                mininterval=0.5, smoothing=0.05)
         if self.bar is False:
             tenth = (10 * step) // total
             if tenth > self.shown:

@@ -634,22 +634,25 @@ def _sperling(ds, method) -> list[dict]:
     for name, d in (("carbody_acc_z", "z"), ("carbody_acc_y", "y")):
         if name not in ds:
             continue
-        mean = ds[name].transpose("car", "time").values
+        da = ds[name].transpose(..., "time")          # elements (car, swept dims…), time
+        dims, shape = da.dims[:-1], da.shape[:-1]
+        mean = da.values.reshape(-1, da.shape[-1])
         W_mean = np.array([sperling_from_history(m, dt, d) for m in mean])
         if method == "deterministic":
             W, stat, note = W_mean, "W from the FFT of the time history (whole record)", ""
         elif method == "pem" and f"{name}_psd" in ds:
-            S = ds[f"{name}_psd"].transpose("car", "psd_time", "wavenumber").values
+            S = ds[f"{name}_psd"].transpose(*dims, "psd_time", "wavenumber").values
+            S = S.reshape((len(mean),) + S.shape[-2:])
             v = float(ds.attrs["speed"])
             W_r = np.array([[sperling_from_psd(s, ds.wavenumber_width.values,
-                                               ds.wavenumber.values, v, d) for s in car]
-                            for car in S]).max(axis=-1)
+                                               ds.wavenumber.values, v, d) for s in el]
+                            for el in S]).max(axis=-1)
             W = (W_mean ** 10 + W_r ** 10) ** 0.1
             stat = ("W from the evolutionary PSD (harmonics sqrt(2 S dOmega) at f = v "
                     "Omega/(2 pi)) at the instant of largest W, combined with the mean's FFT")
             note = "(sum of W^10 of the mean and the random harmonics)"
         else:
-            sig = ds[f"{name}_std"].max("time").transpose("car").values
+            sig = ds[f"{name}_std"].max("time").transpose(*dims).values.reshape(-1)
             W_r = np.array([sperling_bound_from_std(s, d) if np.isfinite(s) else math.nan
                             for s in sig])
             W = (W_mean ** 10 + W_r ** 10) ** 0.1
@@ -659,7 +662,7 @@ def _sperling(ds, method) -> list[dict]:
                     "FFT")
             note = ("no PSD of the car-body acceleration in the result"
                     + (" (add it to output.psd)" if method == "pem" else ""))
-        value, where = _extreme(ds, xr.DataArray(W, dims=("car",)))
+        value, where = _extreme(ds, xr.DataArray(W.reshape(shape), dims=dims))
         if not math.isfinite(value):
             continue
         grade = next((g for g, b in SPERLING_GRADES.items() if value <= b), "unacceptable")

@@ -117,7 +117,8 @@ def case_summary(ds: xr.Dataset) -> list[tuple[str, str]]:
             rows.append(("spans", f"{b.n_spans} x {b.span_length:g} m simply supported, "
                                   f"{b.supports} supports"
                                   + (f", piers {b.pier_height:g} m" if b.pier_height > 0
-                                     and b.supports == "elastic" else "")))
+                                     and b.supports == "elastic" and b.n_spans > 1
+                                     else "")))
         rows.append(("track", {"slab": "slab track (ballastless)",
                                "none": "none (wheels on the girder axis)",
                                "rigid": "rigid (no structure)"}[t.kind]))
@@ -242,8 +243,8 @@ def _text_table(header, rows, width_cap: int = 60) -> str:
 
     rows = [[cut(c) for c in r] for r in rows]
     widths = [max([len(h)] + [len(r[i]) for r in rows]) for i, h in enumerate(header)]
-    line = "  ".join(h.ljust(w) for h, w in zip(header, widths))
-    body = ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
+    line = "  ".join(h.ljust(w) for h, w in zip(header, widths)).rstrip()
+    body = ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
     return "\n".join([line, "  ".join("-" * w for w in widths)] + body)
 
 

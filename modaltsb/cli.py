@@ -161,6 +161,10 @@ def _parser() -> argparse.ArgumentParser:
                     help="folder for the figures (default: the current folder)")
     pl.add_argument("--compare", metavar="OTHER.nc",
                     help="a second result to overlay (e.g. Monte Carlo over PEM)")
+    pl.add_argument("--kind", action="append", default=[],
+                    choices=["envelope", "std", "epsd", "compare", "sweep", "convergence"],
+                    help="only these kinds of figure (repeatable; default: every kind that "
+                         "applies, docs/figures.md)")
 
     ex = _sub(sub, "export", "the summary tables (and time histories) as CSV or XLSX",
               "Export the summary tables of a result file, and on request its time "
@@ -478,6 +482,8 @@ def _call_post(fn, *a, **k):
         raise
     except ImportError as exc:                    # an optional package, named by the module
         raise UsageError(str(exc)) from None
+    except (ValueError, TypeError) as exc:        # a request the result cannot serve
+        raise UsageError(str(exc)) from None
 
 
 def _report(args) -> int:
@@ -494,22 +500,13 @@ def _report(args) -> int:
     return 0
 
 
-def _check_responses(ds, names: list[str]) -> None:
-    for name in names:
-        if name not in ds.data_vars:
-            known = sorted(n for n in ds.data_vars if "time" in ds[n].dims
-                           and not str(n).endswith("_std"))
-            raise UsageError(f"--response {name!r} is not a variable of this result; it has "
-                             f"{', '.join(known)}")
-
-
 def _plot(args) -> int:
     ds = _open(args.result)
-    _check_responses(ds, args.response)
     other = _open(args.compare) if args.compare else None
     outdir = _check_folder(args.output)
     plot = _post("plots", "plot")
-    paths = _call_post(plot, ds, responses=args.response or None, outdir=outdir, other=other)
+    paths = _call_post(plot, ds, responses=args.response or None, outdir=outdir, other=other,
+                       kinds=args.kind or None)
     for p in paths:
         print(f"# wrote {p}")
     return 0

@@ -334,8 +334,12 @@ def stand_ins(monkeypatch):
         calls["report"] = (ds, format)
         return f"<{format}>{ds.attrs['method']}"
 
-    def plot(ds, responses=None, outdir=".", other=None):
-        calls["plot"] = (ds, responses, outdir, other)
+    def plot(ds, responses=None, outdir=".", other=None, kinds=None):
+        for name in responses or []:           # as the real module refuses an unknown name
+            if name not in ds.data_vars:
+                raise ValueError(f"response {name!r} is not a variable of this result; it "
+                                 f"has {', '.join(sorted(map(str, ds.data_vars)))}")
+        calls["plot"] = (ds, responses, outdir, other, kinds)
         return [outdir / "f.png"]
 
     def export(ds, path, format, time_histories=False):
@@ -360,8 +364,11 @@ def test_report_plot_export_wiring(result, tmp_path, capsys, stand_ins):
     figs = tmp_path / "figs"
     assert main(["plot", str(result), "--response", "girder_acc_z", "-o", str(figs),
                  "--compare", str(result)]) == 0
-    ds, responses, outdir, other = stand_ins["plot"]
+    ds, responses, outdir, other, kinds = stand_ins["plot"]
     assert responses == ["girder_acc_z"] and outdir == figs and isinstance(other, xr.Dataset)
+    assert kinds is None
+    assert main(["plot", str(result), "--kind", "std", "-o", str(figs)]) == 0
+    assert stand_ins["plot"][4] == ["std"]
     assert main(["export", str(result), "--format", "csv", "--time", "-o",
                  str(tmp_path / "t.csv")]) == 0
     assert stand_ins["export"][1:] == (tmp_path / "t.csv", "csv", True)

@@ -378,6 +378,7 @@ def _run(args) -> int:
         progress.close()
     elapsed = time.perf_counter() - t0
     finalize(ds)
+    _attach_verdicts(ds)
     try:
         written = write_netcdf(ds, out, overwrite=args.force)
     except OutputPathError as exc:            # the path went bad during the run: keep it
@@ -473,6 +474,16 @@ def _missing(package: str | None) -> str:
     return f"this needs the Python package {package!r}, which is not installed{hint}"
 
 
+def _attach_verdicts(ds) -> None:
+    """The verdicts into the result's attributes (``verdicts``, ``verdict_summary``) when
+    they can be formed; a result without them is still written."""
+    try:
+        from modaltsb.post.verdicts import attach_verdicts
+        attach_verdicts(ds)
+    except (ImportError, ValueError, KeyError) as exc:
+        warnings.warn(f"verdicts not stored in the file: {exc}", stacklevel=2)
+
+
 def _call_post(fn, *a, **k):
     try:
         return fn(*a, **k)
@@ -516,8 +527,8 @@ def _export_targets(path: Path, format: str, time_histories: bool) -> list[Path]
     """The files :func:`modaltsb.post.export.export` writes for ``path`` (that exist now,
     for the time histories, whose families depend on the result)."""
     if format == "xlsx":
-        return [path if path.suffix == ".xlsx" else path.with_name(path.name + ".xlsx")]
-    stem = path.with_suffix("") if path.suffix == ".csv" else path
+        return [path if path.suffix.lower() == ".xlsx" else path.with_name(path.name + ".xlsx")]
+    stem = path.with_suffix("") if path.suffix.lower() == ".csv" else path
     out = [stem.with_name(f"{stem.name}_{t}.csv") for t in ("case", "verdicts", "summary")]
     if time_histories:
         out += sorted(stem.parent.glob(f"{stem.name}_time_*.csv"))

@@ -462,3 +462,14 @@ def test_export_verb_with_the_export_module(result, tmp_path, capsys):
     book = tmp_path / "r.xlsx"
     assert main(["export", str(result), "--format", "xlsx", "-o", str(book)]) == 0
     assert book.read_bytes()[:2] == b"PK"                     # a zip container
+
+
+def test_run_stores_the_verdicts_in_the_file(result):
+    import json
+
+    from modaltsb.post.verdicts import read_verdicts
+    ds = open_result(result)
+    rows = json.loads(ds.attrs["verdicts"])
+    assert rows and {"check", "status", "limit"} <= set(rows[0])
+    assert len(read_verdicts(ds)) == len(rows)
+    assert "pass" in ds.attrs["verdict_summary"]

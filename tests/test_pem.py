@@ -403,10 +403,11 @@ def test_flange_clearance_warning():
     assert any("flange clearance" in str(x.message) for x in w)
     e = (np.abs(ds.wheel_rail_offset_y) + 3 * ds.wheel_rail_offset_y_std).max()
     assert float(e) > 1e-4
-    # the derailment coefficient's σ is the linearised σ_Q / P̄
+    # the offload factor's σ is σ_P / P̄ exactly; the derailment coefficient's is the
+    # first-order σ of (Q̃ − (Q̄/P̄) P̃)/P̄ (tests/test_qp_first_order.py)
     P_bar = ds.static_wheel_load
-    assert np.allclose(ds.derailment_coefficient_std, ds.wheel_force_y_std / P_bar)
-    assert "linearised" in ds.derailment_coefficient_std.attrs["comment"]
+    assert np.allclose(ds.offload_factor_std, ds.wheel_force_z_std / P_bar)
+    assert "first-order" in ds.derailment_coefficient_std.attrs["comment"]
 
 
 def test_mean_is_the_deterministic_run_with_the_profile(tmp_path):

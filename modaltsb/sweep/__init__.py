@@ -1,0 +1,280 @@
+"""Parametric sweeps on Dask distributed: ``modaltsb.sweep(case, params) -> Dataset``.
+
+A sweep runs the base case at every point of the outer product of the swept keys' values
+(``modaltsb.sweep.spec``) on a Dask cluster (``modaltsb.sweep.engine``: a local cluster by
+default, or a running scheduler), keeps a summary of each point (``modaltsb.sweep.summary``),
+writes each finished point to its own file in the sweep folder (``modaltsb.sweep.store``)
+and combines the files into one Dataset (``modaltsb.sweep.combine``).  Rerunning with the
+same folder computes only the missing points.  ``docs/sweep.md`` is the user's page; the
+command line is ``modaltsb sweep`` (``modaltsb.sweep.command``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import sys
+import tempfile
+import warnings
+from collections import Counter
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+import xarray as xr
+
+from modaltsb.cache import check_folder as check_cache_folder
+from modaltsb.case import Case
+from modaltsb.errors import CaseError
+from modaltsb.results import global_attrs
+from modaltsb.sweep.combine import combine
+from modaltsb.sweep.command import add_parser, main
+from modaltsb.sweep.engine import Progress, Task, compute, open_client, worker_count
+from modaltsb.sweep.point import PointResult, error_text, structure_key
+from modaltsb.sweep.spec import SweepSpec, make_spec, parse_spec
+from modaltsb.sweep.store import (
+    CACHE_FOLDER,
+    check_folder,
+    point_id,
+    point_path,
+    point_status,
+    read_point,
+    write_manifest,
+    write_point,
+)
+from modaltsb.sweep.summary import summarize
+
+__all__ = ["sweep", "point_case", "parse_spec", "summarize", "add_parser", "main",
+           "ERRORS", "KEEP"]
+
+#: What a failed point does: recorded (the sweep goes on) or raised.
+ERRORS = ("record", "raise")
+#: What may be kept besides the summaries.
+KEEP = ("time",)
+
+#: Attributes of a point's result that describe the point, not the sweep.
+_POINT_ONLY = {"title", "history", "date_created", "case", "time_grid", "source"}
+
+
+def point_case(case: Case, overrides: Mapping[str, Any]) -> Case:
+    """The case of one point: the base case with the point's values.
+
+    PEM and Monte Carlo points run with ``analysis.workers = 1``: the cluster's worker
+    processes are the parallelism, and a point must not fork workers of its own.
+
+    Parameters
+    ----------
+    case : Case
+        The base case.
+    overrides : mapping
+        Dotted key → value of the point.
+
+    Returns
+    -------
+    Case
+        The validated case.
+
+    Raises
+    ------
+    CaseError
+        For a value the case refuses (naming the key and the value).
+    """
+    pc = case.replace(dict(overrides))
+    if pc.analysis.method != "deterministic" and pc.analysis.workers != 1:
+        pc = pc.replace({"analysis.workers": 1})
+    return pc
+
+
+@contextlib.contextmanager
+def _sweep_folder(folder):
+    if folder is not None:
+        yield check_folder(Path(folder))
+        return
+    with tempfile.TemporaryDirectory(prefix="modaltsb-sweep-") as tmp:
+        yield Path(tmp)
+
+
+def _say(enabled: bool, text: str) -> None:
+    if enabled:
+        print(f"modaltsb: sweep: {text}", file=sys.stderr, flush=True)
+
+
+def sweep(case: Case, params: Mapping[str, Any], client=None, folder=None, *,
+          workers: int | None = None, keep: Iterable[str] = (), errors: str = "record",
+          cache=None, retry_failed: bool = False, progress: bool | None = None
+          ) -> xr.Dataset:
+    """Run a case at every point of a parametric sweep on Dask distributed.
+
+    Parameters
+    ----------
+    case : Case
+        The base case.
+    params : mapping
+        Swept dotted key → its values (a sequence, or a SPEC string such as
+        ``"200:350:10"`` or ``"200,250,300"``, :func:`parse_spec`).  The first key is the
+        outermost dim; point (i, j, …) sets key 1 to its i-th value, key 2 to its j-th, ….
+    client : distributed.Client or str, optional
+        A client to use, or a scheduler address (``"tcp://host:8786"``); None starts a
+        ``distributed.LocalCluster`` of ``workers`` processes with one thread each.
+    folder : str or Path, optional
+        The sweep folder: a file per finished point, written as soon as it arrives, the
+        sweep's record and the reduction cache.  A folder that holds points of this sweep
+        (same point case) resumes it: only the missing points run.  None: a temporary
+        folder, removed at the end (no resume).
+    workers : int, optional
+        Worker processes of the local cluster [1] (default: the machine's cores).
+    keep : iterable of str
+        ``("time",)`` keeps every point's time histories (a ``step`` dim with a per-point
+        ``time`` coordinate).
+    errors : str
+        ``"record"``: a failed point is recorded (``status``, ``error``) and the sweep goes
+        on; ``"raise"``: the first failure stops the sweep and raises its error (the points
+        finished so far keep their files).
+    cache : str or Path, optional
+        The reduction cache folder (default: ``cache/`` in the sweep folder); on a
+        cluster, a path every worker can write (shared storage, or one per machine).
+    retry_failed : bool
+        Run the points again whose files record a failure (default: reuse them).
+    progress : bool, optional
+        A progress bar with ETA and a line with the dashboard address on standard error;
+        None: the bar only on a terminal, the lines always; False: nothing.
+
+    Returns
+    -------
+    xarray.Dataset
+        One dim per swept key (named after the key's last part, with its units and a
+        ``key`` attribute), each point's summary (``<name>_max``, and for PEM and Monte
+        Carlo ``<name>_peak``, ``<name>_mean_max``, ``<name>_std_max``; outer join where a
+        key changes a dim's size), optionally the time histories, ``status``, ``error`` and
+        ``wall_time`` [s] per point.  Attributes as for a run of the base case, plus
+        ``sweep`` (the swept keys and values as JSON), ``sweep_dims``, ``sweep_points``,
+        ``sweep_points_failed``, ``sweep_points_run`` (run by this call),
+        ``sweep_points_reused`` (found in the folder), ``sweep_reductions`` (reduction
+        cache entries computed by this call) and ``sweep_workers``.
+
+    Raises
+    ------
+    CaseError
+        Before any work: an unknown key, bad SPEC, bad option, a folder that cannot hold
+        the files, a scheduler that does not answer, Dask distributed not installed.
+        With ``errors = "raise"``: a point's bad value.
+    Exception
+        With ``errors = "raise"``: the failed point's error (ModelError, SolverError, …).
+    """
+    keep = tuple(keep)
+    bad = [k for k in keep if k not in KEEP]
+    if bad:
+        raise CaseError(f"keep = {bad[0]!r}: allowed: {', '.join(KEEP)}")
+    if errors not in ERRORS:
+        raise CaseError(f"errors = {errors!r}: allowed: {', '.join(ERRORS)}")
+    keep_time = "time" in keep
+    spec = make_spec(case, params)
+    if cache is not None:
+        check_cache_folder(cache)
+    talk = progress is not False
+    with _sweep_folder(folder) as root:
+        write_manifest(root, case, spec.to_json(), keep_time)
+        cache_folder = str(Path(cache).expanduser() if cache is not None
+                           else root / CACHE_FOLDER)
+        results, paths, tasks = _plan(case, spec, root, keep_time, errors, retry_failed)
+        reused = sum(1 for p in paths if p is not None) - len(tasks)
+        stored, n_workers = 0, 0
+        if tasks:
+            stored, n_workers = _run(client, workers, tasks, spec, paths, results,
+                                     cache_folder, keep_time, errors, progress, talk,
+                                     reused, root)
+        final = [results[k] if p is None or results[k] is not None else _read(p)
+                 for k, p in enumerate(paths)]
+        ds = combine(spec, final)
+    _attrs(ds, case, spec, final, len(tasks), reused, stored, n_workers)
+    return ds
+
+
+def _read(path: Path) -> PointResult:
+    result = read_point(path)
+    if result is None:
+        return PointResult("failed", error=f"point file {str(path)!r} is missing or not "
+                                           "readable: rerun the sweep to compute it")
+    return result
+
+
+def _plan(case, spec: SweepSpec, root: Path, keep_time: bool, errors: str,
+          retry_failed: bool):
+    """Point cases, files, and the points to run (the others are in the folder)."""
+    results: list[PointResult | None] = [None] * spec.size
+    paths: list[Path | None] = [None] * spec.size
+    tasks = []
+    for flat, index in enumerate(spec.indices()):
+        try:
+            pc = point_case(case, spec.overrides(index))
+        except CaseError as exc:
+            if errors == "raise":
+                raise
+            results[flat] = PointResult("failed", error=error_text(exc), exception=exc)
+            continue
+        paths[flat] = point_path(root, point_id(pc, keep_time))
+        status = point_status(paths[flat])
+        if status == "ok" or (status == "failed" and not retry_failed):
+            continue
+        tasks.append(Task(flat, pc, structure_key(pc)))
+    return results, paths, tasks
+
+
+def _run(client, workers, tasks, spec, paths, results, cache_folder, keep_time, errors,
+         progress, talk, reused, root) -> tuple[int, int]:
+    """The points to run on the cluster; their files written as they arrive."""
+    seen: Counter = Counter()
+    with open_client(client, workers) as c:
+        n_workers = worker_count(c)
+        _say(talk, f"{spec.size} points, {len(tasks)} to run ({reused} found in "
+                   f"{str(root)!r}), {n_workers} workers; dashboard {c.dashboard_link}")
+        bar = Progress(spec.size, spec.size - len(tasks),
+                       sys.stderr.isatty() if progress is None else bool(progress))
+
+        def on_result(task: Task, result: PointResult) -> None:
+            if result.lost:
+                results[task.flat] = result
+            else:
+                write_point(paths[task.flat], task.case, result)
+            seen.update(result.warnings)
+            bar.update(result.status != "ok")
+
+        try:
+            stored = compute(c, tasks, cache_folder, keep_time, errors, on_result)
+        finally:
+            bar.close()
+    for (category, message), n in seen.items():
+        warnings.warn(f"{message} ({n} of {len(tasks)} points run)", category, stacklevel=3)
+    return stored, n_workers
+
+
+def _attrs(ds: xr.Dataset, case: Case, spec: SweepSpec, final, n_run: int, reused: int,
+           stored: int, n_workers: int) -> None:
+    ok = [r.summary.attrs for r in final if r is not None and r.summary is not None]
+    attrs = global_attrs(case, case.analysis.method)
+    keys = ", ".join(f"{p.key} ({len(p.values)} values)" for p in spec.parameters)
+    attrs["title"] = f"sweep of {spec.size} points over {keys}: {attrs['title']}"
+    attrs["history"] = attrs["history"].replace("modaltsb.run() from", "modaltsb.sweep() from",
+                                                1)
+    if ok:
+        for k, v in ok[0].items():
+            if k not in attrs and k not in _POINT_ONLY and all(
+                    k in a and _same(a[k], v) for a in ok[1:]):
+                attrs[k] = v
+    attrs.update({
+        "sweep": json.dumps(spec.to_json()),
+        "sweep_dims": " ".join(spec.dims),
+        "sweep_points": spec.size,
+        "sweep_points_failed": int(sum(1 for r in final if r is None or r.status != "ok")),
+        "sweep_points_run": n_run,
+        "sweep_points_reused": reused,
+        "sweep_reductions": stored,
+        "sweep_workers": n_workers,
+    })
+    ds.attrs.update(attrs)
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, str) or isinstance(b, str):
+        return a == b
+    return bool(np.array_equal(np.asarray(a), np.asarray(b)))

@@ -1,0 +1,258 @@
+"""The points on Dask distributed: a local cluster by default, or a running scheduler.
+
+:func:`open_client` gives a ``distributed.Client``: on a ``LocalCluster`` of worker
+processes with one thread each (as many as the machine's cores unless told), on a
+scheduler at an address (``dask scheduler`` / ``dask worker`` started by the user), or the
+caller's own client.  :func:`compute` submits one preparation task per distinct structure
+(its reductions into the shared cache folder, :func:`~modaltsb.sweep.point.
+prepare_structure`) and one task per point that depends on it, then takes the results as
+they arrive and hands each to a callback, which writes the point's file at once.  A worker
+lost mid-point (killed, out of memory) makes the scheduler run that point again elsewhere;
+a point that fails in the run comes back as a failed :class:`~modaltsb.sweep.point.
+PointResult` and the sweep goes on, unless ``errors = "raise"``.
+
+``distributed`` (and ``tqdm`` for the progress bar) are imported only here, when a sweep
+runs.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import sys
+import time
+import uuid
+from dataclasses import dataclass
+from typing import Callable
+
+from modaltsb.case import Case
+from modaltsb.errors import CaseError
+from modaltsb.sweep.point import PointResult, error_text, prepare_structure, run_point
+from modaltsb.threads import machine_cores
+
+__all__ = ["Task", "open_client", "compute", "Progress", "worker_count"]
+
+
+@dataclass(frozen=True)
+class Task:
+    """One point to run.
+
+    Attributes
+    ----------
+    flat : int
+        The point's position in C order of the grid.
+    case : Case
+        Its case.
+    structure : tuple or None
+        :func:`~modaltsb.sweep.point.structure_key` of the case.
+    """
+
+    flat: int
+    case: Case
+    structure: tuple | None
+
+
+def _distributed():
+    try:
+        import distributed
+    except ModuleNotFoundError:
+        raise CaseError("a sweep runs on Dask distributed, which is not installed: pip "
+                        "install 'modaltsb[sweep]' (or pip install distributed)") from None
+    return distributed
+
+
+@contextlib.contextmanager
+def open_client(client=None, workers: int | None = None):
+    """A ``distributed.Client`` for the sweep (closed on exit when opened here).
+
+    Parameters
+    ----------
+    client : distributed.Client or str, optional
+        The caller's client (used as is, left open), or a scheduler address
+        (``"tcp://host:8786"``) to connect to; None starts a ``LocalCluster``.
+    workers : int, optional
+        Worker processes of the local cluster [1] (one thread each; default: the
+        machine's cores).  Only with ``client=None``.
+
+    Yields
+    ------
+    distributed.Client
+        The client.
+
+    Raises
+    ------
+    CaseError
+        ``workers`` with a client or address, ``workers < 1``, or an address that does not
+        answer (naming it).
+    """
+    distributed = _distributed()
+    if client is not None and workers is not None:
+        raise CaseError("give either workers (a local cluster) or a client/scheduler "
+                        "address, not both")
+    if client is not None and not isinstance(client, str):
+        yield client
+        return
+    if isinstance(client, str):
+        try:                                  # timeout: distributed.comm.timeouts.connect
+            c = distributed.Client(client, set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            raise CaseError(f"cannot connect to the Dask scheduler at {client!r} "
+                            f"({error_text(exc)}): start it with dask scheduler, or check "
+                            "the address") from None
+        with c:
+            yield c
+        return
+    n = machine_cores() if workers is None else int(workers)
+    if n < 1:
+        raise CaseError(f"workers = {workers}: a local cluster needs at least 1 worker")
+    with distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                  dashboard_address=":0") as cluster, \
+            distributed.Client(cluster, set_as_default=False) as c:
+        yield c
+
+
+def worker_count(client) -> int:
+    """Workers connected to the client's scheduler now [1].
+
+    Parameters
+    ----------
+    client : distributed.Client
+        The client.
+
+    Returns
+    -------
+    int
+        The count.
+    """
+    return len(client.scheduler_info().get("workers", {}))
+
+
+class Progress:
+    """A progress bar over points with ETA on standard error (tqdm; lines without it).
+
+    Parameters
+    ----------
+    total : int
+        Points of the sweep [1].
+    done : int
+        Points already done (resumed) [1].
+    enabled : bool
+        Show it.
+    """
+
+    def __init__(self, total: int, done: int, enabled: bool) -> None:
+        self.total, self.done, self.failed = total, done, 0
+        self.enabled, self.bar, self.t0, self.shown = enabled, None, time.perf_counter(), -1
+        self.start = done
+        if not enabled:
+            return
+        try:
+            from tqdm import tqdm
+        except ModuleNotFoundError:
+            return
+        self.bar = tqdm(total=total, initial=done, desc="sweep", unit="point",
+                        file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
+
+    def update(self, failed: bool) -> None:
+        """One more point finished.
+
+        Parameters
+        ----------
+        failed : bool
+            It failed.
+        """
+        self.done += 1
+        self.failed += int(failed)
+        if not self.enabled:
+            return
+        if self.bar is not None:
+            if failed:
+                self.bar.set_postfix(failed=self.failed, refresh=False)
+            self.bar.update(1)
+            return
+        tenth = (10 * self.done) // self.total
+        if tenth > self.shown:
+            self.shown = tenth
+            el = time.perf_counter() - self.t0
+            run = self.done - self.start
+            eta = el * (self.total - self.done) / run if run else math.nan
+            print(f"modaltsb: sweep: {self.done}/{self.total} points ({10 * tenth} %), "
+                  f"{self.failed} failed, {el:.0f} s, ETA {eta:.0f} s", file=sys.stderr,
+                  flush=True)
+
+    def close(self) -> None:
+        """Close the bar."""
+        if self.bar is not None:
+            self.bar.close()
+
+
+def compute(client, tasks: list[Task], cache_folder: str, keep_time: bool, errors: str,
+            on_result: Callable[[Task, PointResult], None]) -> int:
+    """Run the points on the cluster; ``on_result`` gets each as it arrives.
+
+    Parameters
+    ----------
+    client : distributed.Client
+        The client.
+    tasks : list of Task
+        The points to run.
+    cache_folder : str
+        The reduction cache folder (a path every worker can write).
+    keep_time : bool
+        Keep time histories.
+    errors : str
+        ``"record"``: a failed point is handed on and the sweep goes on; ``"raise"``: the
+        first failure cancels the rest and raises its exception.
+    on_result : callable
+        ``on_result(task, result)`` for every point, in the order they finish.
+
+    Returns
+    -------
+    int
+        Reduction cache entries computed by the preparations and the points [1].
+
+    Raises
+    ------
+    Exception
+        With ``errors = "raise"``: the failed point's exception (its own type, e.g.
+        ModelError or SolverError).
+    """
+    distributed = _distributed()
+    tag = uuid.uuid4().hex[:8]
+    prepared = {}
+    for t in tasks:
+        if t.structure is not None and t.structure not in prepared:
+            prepared[t.structure] = client.submit(
+                prepare_structure, t.case, cache_folder, pure=False,
+                key=f"modaltsb-prepare-{len(prepared)}-{tag}")
+    futures = {}
+    for t in tasks:
+        f = client.submit(run_point, t.case, cache_folder, keep_time,
+                          prepared.get(t.structure), pure=False,
+                          key=f"modaltsb-point-{t.flat}-{tag}")
+        futures[f] = t
+    stored = 0
+    try:
+        for f in distributed.as_completed(list(futures), loop=client.loop):
+            t = futures.pop(f)
+            try:
+                result = f.result()
+            except Exception as exc:           # the worker was lost, the task cancelled
+                result = _lost(exc)
+            stored += result.stored
+            on_result(t, result)
+            if result.status != "ok" and errors == "raise":
+                raise result.exception
+        for p in prepared.values():
+            try:
+                stored += p.result().stored
+            except Exception:                  # lost: its points said so already
+                pass
+    finally:
+        client.cancel(list(futures) + list(prepared.values()))
+    return stored
+
+
+def _lost(exc: BaseException) -> PointResult:
+    return PointResult("failed", error=f"lost on the cluster: {error_text(exc)}",
+                       exception=exc, lost=True)

@@ -1,0 +1,384 @@
+"""Parametric sweeps on Dask distributed (modaltsb.sweep, issue 12).
+
+Every sweep here is checked against the same points run one by one in this process with
+``modaltsb.run`` (one BLAS thread in both): the cluster must change nothing.  The cases are
+tiny (axle loads on a 3-span girder without track, 0.25 s: about 0.1 s a point; a car on
+rigid track for the critical-speed failure).  One LocalCluster of 2 worker processes with
+one thread each serves the module; a scheduler and a worker started as processes on
+127.0.0.1 serve the loopback and command-line tests; every process is stopped at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import modaltsb
+from modaltsb.errors import CaseError, CaseKeyError, ModelError
+from modaltsb.results import OutputPathError, open_result
+from modaltsb.sweep import point_case, sweep
+from modaltsb.sweep.command import add_parser, main
+from modaltsb.sweep.spec import dim_names, make_spec, parse_spec
+from modaltsb.sweep.store import write_sweep
+from modaltsb.sweep.summary import summarize
+from modaltsb.threads import blas_threads
+
+distributed = pytest.importorskip("distributed")
+dask = pytest.importorskip("dask")
+
+REPO = Path(__file__).resolve().parents[1]
+
+#: Three 20 m spans without track on fork supports, three axle loads, 0.25 s.
+LOADS = {
+    "track.kind": "none", "bridge.supports": "rigid", "bridge.n_spans": 3,
+    "bridge.span_length": 20.0, "bridge.girder_elements": 10,
+    "approach.length_before": 0.0, "approach.length_after": 0.0, "analysis.run_in": 0.0,
+    "analysis.speed_kmh": 250.0, "analysis.dt": 1e-3, "analysis.duration": 0.25,
+    "reduction.method": "none",
+    "train.cars": ["loads"], "vehicles.loads.kind": "axle_loads",
+    "vehicles.loads.positions": [0.0, -2.5, -11.0],
+    "vehicles.loads.loads": [1.7e5, 1.9e5, 1.2e5],
+}
+#: The same on diagonal system modes (a second reduction per structure).
+MODAL = {**LOADS, "reduction.system_modes": "truncated", "reduction.system_damping": "diagonal",
+         "reduction.system_cutoff_hz": 300.0}
+#: One trailer car on rigid track, 0.2 s (its linear critical speed is about 617 km/h).
+CAR = {"track.kind": "rigid", "train.cars": ["trailer"], "analysis.duration": 0.2,
+       "analysis.dt": 1e-3}
+#: A one-mass vehicle on rigid track, PEM with 6 wavenumbers.
+PEM = {"track.kind": "rigid", "train.cars": ["qc"], "vehicles.qc.kind": "sprung_mass",
+       "vehicles.qc.m_s": 1e4, "vehicles.qc.k_s": 4e5, "vehicles.qc.c_s": 2e4,
+       "vehicles.qc.m_u": 300.0, "irregularity.components": ["vertical"],
+       "analysis.duration": 0.2, "analysis.dt": 1e-3, "analysis.resolve_hz": 50.0,
+       "analysis.method": "pem", "irregularity.n_wavenumbers": 6, "irregularity.grid": "uniform",
+       "irregularity.wavelength_min": 5.0}
+
+
+def _env() -> dict:
+    return {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(REPO), *filter(None, [os.environ.get("PYTHONPATH")])])}
+
+
+def _stop(procs) -> None:
+    for p in procs:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGTERM)
+    for p in procs:
+        try:
+            p.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait(timeout=15)
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A LocalCluster of 2 worker processes, 1 thread each, on 127.0.0.1."""
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=":0") as cluster, \
+            distributed.Client(cluster, set_as_default=False) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def scheduler(tmp_path_factory):
+    """``dask scheduler`` and one ``dask worker`` (1 thread) as processes on loopback."""
+    folder = tmp_path_factory.mktemp("scheduler")
+    info = folder / "scheduler.json"
+    start = dict(cwd=folder, env=_env(), start_new_session=True, stdout=subprocess.DEVNULL,
+                 stderr=subprocess.DEVNULL)
+    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler",
+                               "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                               "--scheduler-file", str(info)], **start)]
+    try:
+        address, t0 = None, time.monotonic()
+        while address is None:
+            assert time.monotonic() - t0 < 60, "the scheduler did not start within 60 s"
+            assert procs[0].poll() is None, "the scheduler exited"
+            try:
+                address = json.loads(info.read_text())["address"]
+            except (OSError, ValueError, KeyError):
+                time.sleep(0.1)
+        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker",
+                                       address, "--nthreads", "1", "--nworkers", "1",
+                                       "--no-dashboard", "--host", "127.0.0.1"], **start))
+        yield address
+    finally:
+        _stop(procs)
+
+
+def serial(case, params):
+    """The sweep's points run here one by one: {grid index: summary}, and the cache."""
+    spec, cache, out = make_spec(case, params), {}, {}
+    with blas_threads():
+        for index in spec.indices():
+            out[index] = summarize(modaltsb.run(point_case(case, spec.overrides(index)), cache))
+    return spec, out, cache
+
+
+def assert_matches_serial(ds, spec, points, rtol=1e-12):
+    """Every summary value of every point equals the serial run (relative to the
+    response's largest value), and the outer join pads the rest with NaN."""
+    for index, ref in points.items():
+        at = ds.isel(dict(zip(spec.dims, index)))
+        assert at.status.item() == "ok" and at.error.item() == ""
+        for name, r in ref.data_vars.items():
+            got = at[name]
+            inside = got.sel({d: r[d].values for d in r.dims})
+            scale = float(np.nanmax(np.abs(r.values), initial=0.0))
+            diff = np.abs(inside.values - r.values)
+            np.testing.assert_array_equal(np.isnan(inside.values), np.isnan(r.values))
+            assert np.nanmax(diff, initial=0.0) <= rtol * scale, (name, index)
+            assert int(np.isnan(got.values).sum()) - int(np.isnan(r.values).sum()) == \
+                got.size - r.size, name
+
+
+# --------------------------------------------------------------------------- SPEC, names
+def test_spec_lists_and_inclusive_ranges():
+    assert parse_spec("200:350:10") == list(range(200, 351, 10))
+    assert len(parse_spec("200:350:10")) == 16
+    assert parse_spec("150:420:5")[-1] == 420 and len(parse_spec("150:420:5")) == 55
+    assert parse_spec("0.1:0.3:0.1") == [0.1, 0.2, 0.3]           # decimal, 0.3 included
+    assert parse_spec("350:200:-50") == [350, 300, 250, 200]
+    assert parse_spec("0:1:0.3") == [0.0, 0.3, 0.6, 0.9]          # stop off the grid
+    assert parse_spec("200,250.5,3e2") == [200, 250.5, 300.0]
+    assert parse_spec('["hslm_a1"],["hslm_a2", "hslm_a3"]') == [["hslm_a1"],
+                                                               ["hslm_a2", "hslm_a3"]]
+    assert parse_spec("slab, none") == ["slab", "none"]
+    assert parse_spec("true,false") == [True, False]
+    for bad, why in [("1:2:0", "must not be 0"), ("2:1:1", "away from stop"), ("", "empty"),
+                     ("1,,2", "empty value"), ("1,1", "repeats"), ('["a"', "TOML syntax"),
+                     ("0:inf:1", "finite"), ("0:1e6:1e-3", "at most")]:
+        with pytest.raises(CaseError, match=why):
+            parse_spec(bad)
+
+
+def test_dim_names_units_and_unknown_keys():
+    assert dim_names(["analysis.speed_kmh", "bridge.n_spans"]) == ["speed_kmh", "n_spans"]
+    assert dim_names(["track.rayleigh_band_hz", "bridge.rayleigh_band_hz", "bridge.n_spans"]) \
+        == ["track__rayleigh_band_hz", "bridge__rayleigh_band_hz", "n_spans"]
+    assert dim_names(["vehicles.x.time"]) == ["vehicles__x__time"]
+    case = modaltsb.load_case(overrides=LOADS)
+    spec = make_spec(case, {"analysis.speed_kmh": "200:300:50", "train.cars": [["a"], ["b"]]})
+    speed, cars = spec.parameters
+    assert (speed.dim, speed.unit, speed.values) == ("speed_kmh", "km h-1", (200, 250, 300))
+    assert cars.unit is None and list(cars.coordinate()) == ["a", "b"]
+    assert spec.shape == (3, 2) and spec.size == 6
+    with pytest.raises(CaseKeyError, match="speed_kmh"):
+        make_spec(case, {"analysis.sped_kmh": [200]})
+    with pytest.raises(CaseError, match="at least one"):
+        make_spec(case, {})
+
+
+def test_point_case_runs_random_points_single_process():
+    pem = point_case(modaltsb.load_case(overrides=PEM), {"analysis.speed_kmh": 200.0})
+    assert pem.analysis.workers == 1 and pem.analysis.speed_kmh == 200.0
+    det = point_case(modaltsb.load_case(overrides=LOADS), {"analysis.speed_kmh": 200.0})
+    assert det.analysis.workers == modaltsb.load_case().analysis.workers   # not read there
+
+
+# --------------------------------------------------------------------------- summaries
+def test_summary_of_a_deterministic_run_is_the_largest_magnitude():
+    with blas_threads():
+        ds = modaltsb.run(modaltsb.load_case(overrides=LOADS))
+    s = summarize(ds)
+    axis = ds.girder_acc_z.dims.index("time")
+    np.testing.assert_array_equal(s.girder_acc_z_max.values,
+                                  np.abs(ds.girder_acc_z.values).max(axis=axis))
+    np.testing.assert_array_equal(s.wheel_force_z_max.values,
+                                  np.abs(ds.wheel_force_z.values).max(axis=-1))
+    assert s.girder_acc_z_max.attrs["units"] == "m s-2"
+    assert np.isnan(s.carbody_acc_z_max.values).all()      # axle loads have no car body
+    assert not any("time" in v.dims for v in s.variables.values())
+    assert {n for n in s.data_vars if n.endswith("_peak")} == set()
+    kept = summarize(ds, keep_time=True)
+    xr.testing.assert_identical(kept.girder_acc_z, ds.girder_acc_z)
+
+
+def test_summary_of_a_pem_run_has_mean_and_std_maxima():
+    with blas_threads():
+        ds = modaltsb.run(modaltsb.load_case(overrides={**PEM, "analysis.workers": 1}))
+    s = summarize(ds)
+    for name in ("wheel_force_z", "carbody_acc_z"):
+        xr.testing.assert_identical(s[f"{name}_max"], ds[f"{name}_max"])
+        xr.testing.assert_identical(s[f"{name}_peak"], ds[f"{name}_peak"])
+        np.testing.assert_array_equal(s[f"{name}_mean_max"].values,
+                                      np.abs(ds[name].values).max(axis=-1))
+        np.testing.assert_array_equal(s[f"{name}_std_max"].values,
+                                      ds[f"{name}_std"].values.max(axis=-1))
+        assert s[f"{name}_std_max"].attrs["units"] == ds[name].attrs["units"]
+    # |mean| + k sigma at each time is bounded by the two maxima
+    k = ds.attrs["k"]
+    assert np.all(s.wheel_force_z_max <= s.wheel_force_z_mean_max + k * s.wheel_force_z_std_max)
+
+
+# --------------------------------------------------------------------------- on a cluster
+def test_sweep_on_a_local_cluster_equals_the_points_run_serially(client, tmp_path, capsys):
+    case = modaltsb.load_case(overrides=MODAL)
+    params = {"analysis.speed_kmh": [200.0, 250.0, 300.0], "bridge.n_spans": [1, 3]}
+    ds = sweep(case, params, client=client, folder=tmp_path / "s", progress=True)
+    spec, points, cache = serial(case, params)
+    assert ds.status.dims == ("speed_kmh", "n_spans") and ds.status.shape == (3, 2)
+    assert ds.girder_acc_z_max.dims == ("speed_kmh", "n_spans", "span")
+    assert list(ds.span.values) == [1, 2, 3]                  # the outer join over n_spans
+    assert np.isnan(ds.girder_acc_z_max.sel(n_spans=1, span=[2, 3])).all()
+    assert ds.speed_kmh.attrs["units"] == "km h-1" and ds.speed_kmh.attrs["key"] == \
+        "analysis.speed_kmh"
+    assert_matches_serial(ds, spec, points)
+    assert (ds.wall_time > 0).all() and ds.wall_time.attrs["units"] == "s"
+    assert json.loads(ds.attrs["sweep"]) == params and ds.attrs["sweep_points_run"] == 6
+    # each reduction once: the span component (shared by both structures) and the system
+    # modes of each structure, the same entries as the serial runs' cache; no point
+    # computed one again
+    assert len(cache) == 3
+    assert ds.attrs["sweep_reductions"] == len(cache)
+    assert len(list((tmp_path / "s" / "cache").glob("*.pkl"))) == len(cache)
+    err = capsys.readouterr().err
+    assert "dashboard http://" in err and "6/6" in err and "point" in err
+
+
+def test_a_failed_point_is_recorded_and_the_others_complete(client, tmp_path, capsys):
+    case = modaltsb.load_case(overrides=CAR)
+    params = {"analysis.speed_kmh": [200.0, 700.0, -5.0]}
+    ds = sweep(case, params, client=client, folder=tmp_path / "f")
+    assert list(ds.status.values) == ["ok", "failed", "failed"]
+    assert ds.error.values[1].startswith("ModelError: car 1 (trailer): requested speed 700.0 "
+                                         "km/h is above its linear critical")
+    assert ds.error.values[2].startswith("CaseError: analysis.speed_kmh = -5.0")
+    assert ds.attrs["sweep_points_failed"] == 2
+    spec, points, _ = serial(case, {"analysis.speed_kmh": [200.0]})
+    assert_matches_serial(ds.isel(speed_kmh=[0]), spec, points)
+    assert np.isnan(ds.wheel_force_z_max.isel(speed_kmh=[1, 2])).all()
+    assert "dashboard" in capsys.readouterr().err            # no bar off a terminal
+    # rerun: the recorded failure is reused, the invalid value refused again in ms
+    again = sweep(case, params, client=client, folder=tmp_path / "f", progress=False)
+    assert again.attrs["sweep_points_run"] == 0 and again.attrs["sweep_points_reused"] == 2
+    assert list(again.error.values) == list(ds.error.values)
+    assert capsys.readouterr().err == ""
+    with pytest.raises(ModelError, match="critical"):
+        sweep(case, {"analysis.speed_kmh": [200.0, 700.0]}, client=client, errors="raise",
+              progress=False)
+
+
+def test_kept_time_histories_have_a_time_coordinate_per_point(client, tmp_path):
+    case = modaltsb.load_case(overrides=LOADS)
+    params = {"analysis.dt": [1e-3, 2e-3]}
+    ds = sweep(case, params, client=client, keep=["time"], progress=False)
+    assert ds.time.dims == ("dt", "step") and ds.girder_acc_z.dims == ("dt", "span", "step")
+    with blas_threads():
+        for k, dt in enumerate(params["analysis.dt"]):
+            ref = modaltsb.run(case.replace({"analysis.dt": dt}))
+            n = ref.sizes["time"]
+            np.testing.assert_array_equal(ds.time.values[k, :n], ref.time.values)
+            np.testing.assert_array_equal(ds.girder_acc_z.values[k][..., :n],
+                                          ref.girder_acc_z.values)
+            assert np.isnan(ds.time.values[k, n:]).all()
+    assert int(np.isfinite(ds.time.values).sum(axis=1)[1]) == 126     # 0.25 s / 2 ms + 1
+    write_sweep(ds, tmp_path / "t.nc")
+    back = open_result(tmp_path / "t.nc")
+    assert "time" in back.coords and back.time.attrs["units"] == "s"
+    xr.testing.assert_allclose(back.girder_acc_z, ds.girder_acc_z, rtol=0, atol=0)
+
+
+def test_killed_sweep_resumes_with_only_the_missing_points(client, tmp_path):
+    """The sweep process is terminated after some points have their files; a rerun with
+    the same folder runs only the others and equals an uninterrupted sweep."""
+    longer = {**LOADS, "analysis.duration": 0.5}
+    case = modaltsb.load_case(overrides=longer)
+    params = {"analysis.speed_kmh": "150:260:10"}                     # 12 points
+    whole = sweep(case, params, client=client, folder=tmp_path / "whole", progress=False)
+    folder = tmp_path / "killed"
+    script = ("import json, sys, modaltsb; from modaltsb.sweep import sweep; "
+              "a = json.loads(sys.argv[1]); "
+              "sweep(modaltsb.load_case(overrides=a['o']), a['p'], client=a['c'], "
+              "folder=a['f'], progress=False)")
+    arg = json.dumps({"o": longer, "p": params,
+                      "c": client.scheduler.address, "f": str(folder)})
+    proc = subprocess.Popen([sys.executable, "-c", script, arg], cwd=tmp_path, env=_env(),
+                            start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        t0 = time.monotonic()
+        while len(list(folder.glob("point-*.nc"))) < 2:
+            assert proc.poll() is None, proc.stderr.read()
+            assert time.monotonic() - t0 < 90, "no point finished within 90 s"
+            time.sleep(0.01)
+        proc.terminate()
+        proc.wait(timeout=30)
+    finally:
+        _stop([proc])
+    done = len(list(folder.glob("point-*.nc")))
+    assert 2 <= done < 12
+    ds = sweep(case, params, client=client, folder=folder, progress=False)
+    assert ds.attrs["sweep_points_reused"] == done
+    assert ds.attrs["sweep_points_run"] == 12 - done
+    assert len(list(folder.glob("point-*.nc"))) == 12
+    xr.testing.assert_equal(ds.drop_vars("wall_time"), whole.drop_vars("wall_time"))
+
+
+# --------------------------------------------------------------------------- loopback
+def test_sweep_on_a_scheduler_started_on_loopback(scheduler, tmp_path):
+    case = modaltsb.load_case(overrides=LOADS)
+    params = {"analysis.speed_kmh": [200.0, 300.0]}
+    ds = sweep(case, params, client=scheduler, folder=tmp_path / "l", progress=False)
+    spec, points, _ = serial(case, params)
+    assert_matches_serial(ds, spec, points)
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}), \
+            pytest.raises(CaseError, match="cannot connect to the Dask scheduler"):
+        sweep(case, params, client="tcp://127.0.0.1:9", progress=False)
+
+
+def _cli(argv):
+    parser = argparse.ArgumentParser(prog="modaltsb")
+    add_parser(parser.add_subparsers(dest="verb"))
+    return main(parser.parse_args(["sweep", *argv]))
+
+
+def test_command_line_sweep_and_resume(scheduler, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    case = tmp_path / "loads.toml"
+    case.write_text(_toml(LOADS))
+    argv = [str(case), "--param", "analysis.speed_kmh=200:300:100", "--param",
+            "bridge.n_spans=1,2", "--scheduler", scheduler, "-q"]
+    assert _cli(argv) == 0
+    out = capsys.readouterr()
+    assert "# points: 4 (4 ok, 0 failed); run now 4" in out.out and out.err == ""
+    ds = open_result(tmp_path / "loads-sweep.nc")
+    assert ds.girder_acc_z_max.dims == ("speed_kmh", "n_spans", "span")
+    assert list(ds.speed_kmh.values) == [200, 300] and (ds.status == "ok").all()
+    assert (tmp_path / "loads-sweep.sweep" / "sweep.json").is_file()
+    with pytest.raises(OutputPathError, match="exists"):        # before any work
+        _cli(argv)
+    # --resume DIR alone: the sweep recorded there, every point found
+    assert _cli(["--resume", "loads-sweep.sweep", "-q", "--force"]) == 0
+    assert "run now 0, found in 'loads-sweep.sweep' 4" in capsys.readouterr().out
+    xr.testing.assert_equal(open_result(tmp_path / "loads-sweep.nc").drop_vars("wall_time"),
+                            ds.drop_vars("wall_time"))
+    with pytest.raises(CaseError, match="--param"):
+        _cli([str(case)])
+    with pytest.raises(CaseKeyError, match="did you mean"):
+        _cli(["--param", "analysis.sped_kmh=1,2", "-o", "x.nc"])
+    with pytest.raises(CaseError, match="holds no sweep.json"):
+        _cli(["--resume", str(tmp_path)])
+    with pytest.raises(SystemExit):
+        _cli(["--help"])
+    assert "examples:" in capsys.readouterr().out
+
+
+def _toml(overrides: dict) -> str:
+    tables: dict = {}
+    for k, v in overrides.items():
+        *table, key = k.split(".")
+        tables.setdefault(".".join(table), {})[key] = v
+    return "\n".join(f"[{t}]\n" + "\n".join(f"{k} = {json.dumps(v)}" for k, v in keys.items())
+                     for t, keys in tables.items()) + "\n"

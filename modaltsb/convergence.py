@@ -47,8 +47,9 @@ from modaltsb.results import OutputPathError
 
 __all__ = ["TRUNCATIONS", "REFERENCES", "STANDARD_RESPONSES", "ERROR_SUFFIXES",
            "COLUMN_SUFFIX", "ROUNDOFF_FLOOR", "ConvergenceInputError", "ConvergencePlan",
-           "plan", "value_text", "truncation_overrides", "reference_overrides",
-           "relative_errors", "convergence", "convergence_table", "add_parser", "main"]
+           "plan", "value_text", "Measured", "measure", "truncation_overrides",
+           "reference_overrides", "relative_errors", "convergence", "convergence_table",
+           "add_parser", "main"]
 
 #: Truncation keyword → (case key, unit of its values, long name).
 TRUNCATIONS = {
@@ -82,9 +83,11 @@ ERROR_SUFFIXES = {
 COLUMN_SUFFIX = "_err_column_max"
 
 #: Round-off floor per unit: a reference whose largest |value| stays below it is zero to
-#: round-off (e.g. lateral responses of a symmetric deterministic run, 1e-22 m), and no
-#: relative error is formed (NaN).
-ROUNDOFF_FLOOR = {"m": 1e-12, "m s-2": 1e-9, "N": 1e-6, "1": 1e-12}
+#: round-off (e.g. lateral responses of a symmetric deterministic run, 1e-22 m; the
+#: first-order σ of Q/P under a vertical profile, which cancels to 1e-9), and no relative
+#: error is formed (NaN).  Far below anything of engineering weight: 1 pm, 1 nm s-2,
+#: 1 µN, 1e-6 of a ratio.
+ROUNDOFF_FLOOR = {"m": 1e-12, "m s-2": 1e-9, "N": 1e-6, "1": 1e-6}
 
 
 class ConvergenceInputError(ValueError):
@@ -304,18 +307,56 @@ def _reset_hwm() -> bool:
         return False
 
 
-def _measured(fn: Callable[[], xr.Dataset]) -> tuple[xr.Dataset, float, float, bool]:
-    """(result, wall time [s], peak memory [B], whether the peak is this run's own)."""
+@dataclass(frozen=True)
+class Measured:
+    """What :func:`measure` returns.
+
+    Attributes
+    ----------
+    result : object
+        The return value of the function measured.
+    wall_time : float
+        Wall time [s].
+    peak_memory : float
+        Peak resident memory [B]: of this process during the call where the peak can be
+        reset (Linux), else the largest resident set of the process so far.
+    own_peak : bool
+        Whether ``peak_memory`` is the call's own peak (Linux ``VmHWM`` after a reset).
+    """
+
+    result: object
+    wall_time: float
+    peak_memory: float
+    own_peak: bool
+
+
+def measure(fn: Callable[[], object]) -> Measured:
+    """Call ``fn()`` and measure its wall time and peak resident memory.
+
+    The peak is that of this process (Linux: ``/proc/self/status`` VmHWM after resetting
+    it through ``/proc/self/clear_refs``); worker processes that ``fn`` forks are not
+    counted.
+
+    Parameters
+    ----------
+    fn : callable
+        Called without arguments (e.g. ``lambda: modaltsb.run(case)``).
+
+    Returns
+    -------
+    Measured
+        The result, wall time [s] and peak memory [B].
+    """
     own = _reset_hwm()
     t0 = time.perf_counter()
-    ds = fn()
+    result = fn()
     wall = time.perf_counter() - t0
     peak = _read_hwm() if own else None
     if peak is None:
         own = False
         scale = 1.0 if sys.platform == "darwin" else 1024.0
         peak = float(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * scale
-    return ds, wall, peak, own
+    return Measured(result, wall, peak, own)
 
 
 class _ModeCount(MutableMapping):
@@ -555,15 +596,16 @@ def convergence(case: Case, cutoff_hz=None, n_modes=None, system_cutoff_hz=None,
         return int(ds.attrs.get("n_structural_coordinates", 0))
 
     store.n_modes = None
-    ref, ref_wall, ref_peak, own = _measured(lambda: _run(ref_case, store, progress))
+    m = measure(lambda: _run(ref_case, store, progress))
+    ref, ref_wall, ref_peak, own = m.result, m.wall_time, m.peak_memory, m.own_peak
     ref_n = count(ref, ref_case)
     say(f"reference ({reference}): {ref_n} coordinates, {ref_wall:.1f} s, "
         f"{ref_peak / 1e6:.0f} MB")
     rows, n_coord, walls, peaks = [], [], [], []
     for v, c in zip(values, pl.cases):
         store.n_modes = None
-        ds, wall, peak, own_i = _measured(lambda c=c: _run(c, store, progress))
-        own = own and own_i
+        m = measure(lambda c=c: _run(c, store, progress))
+        ds, wall, peak, own = m.result, m.wall_time, m.peak_memory, own and m.own_peak
         rows.append(relative_errors(ds, ref))
         n_coord.append(count(ds, c)); walls.append(wall); peaks.append(peak)
         say(f"{value_text(kind, v)}: {n_coord[-1]} coordinates, {wall:.1f} s, "

@@ -1,0 +1,214 @@
+"""What the studies share: the small cases, the output folder, timed runs that keep their
+warnings, Markdown tables, figures (matplotlib, imported when a figure is drawn) and the
+command line (``--full``, ``-o``).
+
+Every study writes into ``docs/results/<study>/`` (or the ``outdir`` it is given): a netCDF
+file of its numbers, PNG figures and ``README.md`` with the question, the tables, the
+figures and how the numbers were made.  Outputs of the small defaults say so in their first
+lines: they exercise the code on a case that runs in seconds and answer nothing about the
+paper's bridge.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+import modaltsb
+from modaltsb.convergence import measure
+
+#: The repository's root and the folder of the study results.
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "docs" / "results"
+
+#: One 10 m span between short slab-track approaches, 1.25 m fasteners, one trailer at
+#: 200 km/h, Δt = 1 ms, one worker process: every structural part, seconds per run
+#: (the ``ONE_SPAN`` case of the tests, on the unreduced FE model).
+SMALL = {
+    "bridge.n_spans": 1, "bridge.span_length": 10.0, "bridge.girder_elements": 4,
+    "approach.length_before": 30.0, "approach.length_after": 10.0,
+    "approach.segment_length": 10.0, "track.fastener_spacing": 1.25,
+    "train.cars": ["trailer"], "analysis.run_in": 1.0, "analysis.speed_kmh": 200.0,
+    "analysis.dt": 1e-3, "analysis.workers": 1,
+}
+
+#: A small PEM/Monte Carlo grid: the vertical profile on 4 wavenumbers of a log-wavelength
+#: grid over 1-80 m, the irregular zone starting 0.5 m ahead of the leading axle (at
+#: x = −run_in = −1 m) and tapered in over 1 m, so that σ grows from the first steps.
+SMALL_RANDOM = {
+    "irregularity.components": ["vertical"], "irregularity.n_wavenumbers": 4,
+    "irregularity.grid": "log_wavelength", "irregularity.taper_length": 1.0,
+    "irregularity.start": -0.5,
+}
+
+#: The paper's analysis on the default case (docs/random.md): PEM over the nine spans.
+PAPER_PEM = {"analysis.method": "pem"}
+
+#: Banner of the README of a small-default output.
+SMALL_NOTE = ("**Small-default output**: made by `main()` with the study's small default "
+              "(seconds, a one-span test case); it shows the layout of the results and "
+              "answers nothing about the paper's bridge. `--full` runs the real case.")
+
+
+@dataclass
+class Run:
+    """One timed run: result, wall time [s], peak memory [B] and its warnings."""
+
+    result: xr.Dataset
+    wall_time: float
+    peak_memory: float
+    warnings: list = field(default_factory=list)
+
+
+def run(case, cache=None) -> Run:
+    """Run a case, timed, keeping its warnings (one line each).
+
+    Parameters
+    ----------
+    case : modaltsb.Case
+        The case.
+    cache : mutable mapping, optional
+        Reduced components reused between runs.
+
+    Returns
+    -------
+    Run
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        m = measure(lambda: modaltsb.run(case, cache))
+    for w in caught:
+        if not issubclass(w.category, modaltsb.case.CaseWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return Run(m.result, m.wall_time, m.peak_memory,
+               [" ".join(str(w.message).split()) for w in caught])
+
+
+def folder(study: str, outdir=None) -> Path:
+    """The output folder of a study (created): ``outdir`` or ``docs/results/<study>``."""
+    p = Path(outdir) if outdir is not None else RESULTS / study
+    p.mkdir(parents=True, exist_ok=True)
+    return p
+
+
+def load(full: bool, small: dict, full_overrides: dict | None = None,
+         extra: dict | None = None):
+    """The study's case: the default case with ``full_overrides`` (``full``) or the
+    small case ``small``, then ``extra`` (dotted keys)."""
+    over = dict(full_overrides or {}) if full else dict(small)
+    over.update(extra or {})
+    return modaltsb.load_case(overrides=over)
+
+
+def max_abs(da: xr.DataArray, keep=()) -> xr.DataArray:
+    """max |da| over every dim not in ``keep`` (NaN-aware)."""
+    return abs(da).max([d for d in da.dims if d not in keep], skipna=True)
+
+
+def sup_error(a: xr.DataArray, ref: xr.DataArray) -> float:
+    """max over all dims |a − ref| / max |ref| [1] (NaN-aware); NaN for a zero reference."""
+    r = np.asarray(ref.transpose(*a.dims).values, float)
+    den = np.nanmax(np.abs(r)) if np.isfinite(r).any() else 0.0
+    if not den > 0:
+        return math.nan
+    return float(np.nanmax(np.abs(np.asarray(a.values, float) - r)) / den)
+
+
+def md_table(header: list, rows: list) -> str:
+    """A Markdown table (cells formatted by :func:`cell`)."""
+    lines = ["| " + " | ".join(str(h) for h in header) + " |",
+             "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(cell(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def cell(x) -> str:
+    """A table cell: floats to 4 significant digits, NaN as a dash."""
+    if isinstance(x, (float, np.floating)):
+        if not np.isfinite(x):
+            return "—" if np.isnan(x) else ("∞" if x > 0 else "−∞")
+        return f"{x:.4g}"
+    return str(x)
+
+
+def write_readme(out: Path, title: str, question: str, full: bool, sections: list,
+                 command: str) -> Path:
+    """``README.md`` of a study: title, question, the small-default banner, sections
+    (heading, text) and the command that made it."""
+    parts = [f"# {title}", "", f"**Question.** {question}", ""]
+    if not full:
+        parts += [SMALL_NOTE, ""]
+    for heading, text in sections:
+        parts += [f"## {heading}", "", text.rstrip("\n"), ""]
+    parts += ["## How this was made", "", f"    {command}", "",
+              f"modaltsb {modaltsb.__version__}, {time.strftime('%Y-%m-%d')}; the sweeps run "
+              "as a plain loop of `modaltsb.run` (to move to `modaltsb.sweep` when it lands).",
+              ""]
+    path = out / "README.md"
+    path.write_text("\n".join(parts), encoding="utf-8")
+    return path
+
+
+def write_dataset(ds: xr.Dataset, path: Path, case_=None) -> Path:
+    """Write a study dataset as netCDF (modaltsb attributes; the case when given)."""
+    from modaltsb.results import global_attrs, write_netcdf
+
+    ds = ds.copy()
+    if case_ is not None:
+        ds.attrs = {**global_attrs(case_, case_.analysis.method), **ds.attrs}
+    ds.attrs.setdefault("modaltsb_version", modaltsb.__version__)
+    return write_netcdf(ds, path, overwrite=True)
+
+
+def figure(size=(8.0, 4.8)):
+    """A matplotlib Figure without pyplot (saved through the Agg canvas)."""
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=size, layout="constrained")
+
+
+#: Resolution of the PNG files [dots per inch]: full runs, small defaults (kept small so
+#: that the committed small-default outputs stay small).
+DPI_FULL, DPI_SMALL = 110, 60
+
+
+def save(fig, path: Path, full: bool = False) -> Path:
+    """Save a figure as PNG (:data:`DPI_FULL` or :data:`DPI_SMALL`)."""
+    fig.savefig(path, dpi=DPI_FULL if full else DPI_SMALL)
+    return path
+
+
+def plots_module():
+    """``modaltsb.post.plots`` when it is installed with matplotlib, else None."""
+    try:
+        import matplotlib  # noqa: F401
+
+        from modaltsb.post import plots
+    except ImportError:
+        return None
+    return plots
+
+
+def parser(doc: str) -> argparse.ArgumentParser:
+    """The command line of a study: ``--full`` and ``-o DIR``."""
+    p = argparse.ArgumentParser(description=doc.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--full", action="store_true",
+                   help="the real default case (long: minutes to hours; see the docstring)")
+    p.add_argument("-o", "--outdir", help="output folder (default docs/results/<study>)")
+    return p
+
+
+def done(out: Path, files: list) -> None:
+    """Print where the study wrote its files."""
+    print(f"# wrote {len(files)} files to {out}:", file=sys.stdout)
+    for f in files:
+        print(f"#   {Path(f).name}")

@@ -1,0 +1,191 @@
+"""Wavenumber count and grid: how many wavenumbers, on which grid, does PEM need for σ
+within 1 % of its converged value?
+
+σ(t) of every standard response by PEM for each grid kind (``hybrid``, ``log_wavelength``,
+``uniform``) and wavenumber count, against a reference run on a much finer grid; the error
+e = max over time and elements |σ − σ_ref| / max σ_ref per response; the cheapest grid and
+count that keep every response within the tolerance, beside the default (hybrid, 200).
+This is the check the paper's authors describe to choose their frequency count.
+
+    python studies/frequency_count.py            small default (seconds)
+    python studies/frequency_count.py --full     default case, PEM, counts 100 ... 400
+
+Small default: rigid track (the vehicle alone), the vertical profile, 0.1 s, 4
+wavenumbers on the log-wavelength and the uniform grid against 8 (log-wavelength).
+``--full``: the default case (``analysis.method = "pem"``), counts 100, 150, 200, 300,
+400 on the three grids against 800 on the hybrid grid (sixteen PEM runs of the nine-span
+case: days on the project's machine today, docs/random.md).  A count too small for the
+hybrid grid's spacing cap is recorded as not run, with the reason.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import _study
+import numpy as np
+import xarray as xr
+
+from modaltsb.convergence import ROUNDOFF_FLOOR, STANDARD_RESPONSES
+from modaltsb.errors import CaseError
+from modaltsb.run import check_case
+
+#: Small default: the vehicle on rigid track, 0.1 s.
+SMALL = {**_study.SMALL, **_study.SMALL_RANDOM, "track.kind": "rigid",
+         "analysis.duration": 0.1}
+
+#: The default grid of the case file (irregularity.grid, irregularity.n_wavenumbers).
+DEFAULT = ("hybrid", 200)
+
+
+def main(full: bool = False, outdir=None, counts=None, grids=None, reference=None,
+         tol: float = 0.01) -> xr.Dataset:
+    """PEM for each grid and count against a fine reference; table, figure, dataset.
+
+    Parameters
+    ----------
+    full : bool
+        The default case instead of the small default.
+    outdir : path-like, optional
+        Output folder (default ``docs/results/frequency_count``).
+    counts : sequence of int, optional
+        Wavenumber counts (default 4; full 100, 150, 200, 300, 400).
+    grids : sequence of str, optional
+        Grid kinds (default log_wavelength, uniform; full hybrid, log_wavelength, uniform).
+    reference : tuple, optional
+        (grid, count) of the reference (default ("log_wavelength", 8); full
+        ("hybrid", 800)).
+    tol : float
+        Accuracy asked of σ: max error over the responses [1].
+
+    Returns
+    -------
+    xarray.Dataset
+        ``error`` (response, grid, n_wavenumbers) [1], ``worst`` (grid, n_wavenumbers)
+        [1], ``wall_time`` (grid, n_wavenumbers) [s]; attrs ``reference``,
+        ``recommended``, ``default_error``, ``tolerance``; ``not_run`` lists the grids
+        and counts the case refused, with the reason.
+    """
+    counts = list(counts or ((100, 150, 200, 300, 400) if full else (4,)))
+    grids = list(grids or (("hybrid", "log_wavelength", "uniform") if full
+                           else ("log_wavelength", "uniform")))
+    ref_grid, ref_n = reference or (("hybrid", 800) if full else ("log_wavelength", 8))
+    base = _study.load(full, SMALL, _study.PAPER_PEM)
+    out = _study.folder("frequency_count", outdir)
+    cache: dict = {}
+
+    def grid_case(g, n):
+        return base.replace({"irregularity.grid": g, "irregularity.n_wavenumbers": int(n),
+                             "analysis.method": "pem"})
+
+    ref = _study.run(grid_case(ref_grid, ref_n), cache)
+    names = [r for r in STANDARD_RESPONSES if f"{r}_std" in ref.result and
+             np.nanmax(ref.result[f"{r}_std"].values)
+             > ROUNDOFF_FLOOR.get(ref.result[f"{r}_std"].attrs.get("units", ""), 0.0)]
+    err = np.full((len(names), len(grids), len(counts)), np.nan)
+    wall = np.full((len(grids), len(counts)), np.nan)
+    refused, warns = [], set(ref.warnings)
+    for j, g in enumerate(grids):
+        for k, n in enumerate(counts):
+            try:
+                c = grid_case(g, n)
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    check_case(c)
+            except CaseError as exc:
+                refused.append(f"{g}, {n}: {' '.join(str(exc).split())}")
+                continue
+            r = _study.run(c, cache)
+            warns |= set(r.warnings)
+            wall[j, k] = r.wall_time
+            for i, name in enumerate(names):
+                err[i, j, k] = _study.sup_error(r.result[f"{name}_std"],
+                                                ref.result[f"{name}_std"])
+    worst = np.nanmax(np.where(np.isnan(err), -np.inf, err), axis=0)
+    worst[~np.isfinite(worst)] = np.nan
+    # the fewest wavenumbers within tol; among equal counts the grid listed first
+    ok = [(counts[k], j) for j in range(len(grids)) for k in range(len(counts))
+          if np.isfinite(worst[j, k]) and worst[j, k] <= tol]
+    best = (min(ok)[0], grids[min(ok)[1]]) if ok else None
+    default_err = (float(worst[grids.index(DEFAULT[0]), counts.index(DEFAULT[1])])
+                   if DEFAULT[0] in grids and DEFAULT[1] in counts else math.nan)
+    ds = xr.Dataset(
+        {"error": (("response", "grid", "n_wavenumbers"), err,
+                   {"units": "1", "long_name": "max over time and elements |sigma - "
+                    "sigma_ref| / max sigma_ref"}),
+         "worst": (("grid", "n_wavenumbers"), worst,
+                   {"units": "1", "long_name": "largest error over the responses"}),
+         "wall_time": (("grid", "n_wavenumbers"), wall,
+                       {"units": "s", "long_name": "wall time of the PEM run"})},
+        coords={"response": ("response", np.array(names, dtype=object)),
+                "grid": ("grid", np.array(grids, dtype=object)),
+                "n_wavenumbers": ("n_wavenumbers", np.asarray(counts),
+                                  {"units": "1", "long_name": "wavenumbers of the grid"})})
+    ds.attrs.update({
+        "reference": f"{ref_grid}, {ref_n} wavenumbers", "reference_wall_time": ref.wall_time,
+        "tolerance": tol, "default_error": default_err,
+        "recommended": (f"{best[1]}, {best[0]} wavenumbers" if best else
+                        "none of the grids run reaches the tolerance"),
+        "not_run": "; ".join(refused) or "none"})
+    files = [_study.write_dataset(ds, out / "frequency_count.nc", base)]
+    if _study.plots_module() is not None:
+        files.append(_figure(out, ds, tol, full))
+    files.append(_readme(out, ds, full, sorted(warns)))
+    _study.done(out, files)
+    return ds
+
+
+def _figure(out, ds, tol, full):
+    fig = _study.figure()
+    ax = fig.add_subplot()
+    n = ds.n_wavenumbers.values.astype(float)
+    for j, g in enumerate(ds.grid.values):
+        ax.plot(n, ds.worst.sel(grid=g), "o-", color=f"C{j}", lw=1.4,
+                label=f"{g}: worst response")
+        for r in ds.response.values:
+            ax.plot(n, ds.error.sel(grid=g, response=r), "-", color=f"C{j}", lw=0.5,
+                    alpha=0.4)
+    ax.axhline(tol, color="k", ls="--", lw=1, label=f"tolerance {tol:.0%}")
+    ax.set_xscale("log"); ax.set_yscale("log")
+    ax.set_xlabel("wavenumbers [-]")
+    ax.set_ylabel("max |σ − σ_ref| / max σ_ref [-]")
+    ax.grid(True, which="both", lw=0.3, alpha=0.5)
+    ax.legend(fontsize=8, frameon=False)
+    fig.suptitle(f"PEM: σ against the wavenumber count (reference {ds.attrs['reference']})",
+                 fontsize=11)
+    return _study.save(fig, out / "error_against_count.png", full)
+
+
+def _readme(out, ds, full, warns):
+    counts = [int(n) for n in ds.n_wavenumbers.values]
+    sections = []
+    for g in ds.grid.values:
+        rows = [[r] + [float(ds.error.sel(response=r, grid=g, n_wavenumbers=n))
+                       for n in counts] for r in ds.response.values]
+        rows.append(["wall time [s]"] + [float(ds.wall_time.sel(grid=g, n_wavenumbers=n))
+                                         for n in counts])
+        sections.append((f"Grid {g}", _study.md_table(["response"] + [f"{n}" for n in counts],
+                                                      rows)))
+    a = ds.attrs
+    summary = (f"Reference: {a['reference']} ({a['reference_wall_time']:.3g} s). "
+               f"Cheapest grid within {a['tolerance']:.0%} for every response: "
+               f"**{a['recommended']}**. The default (hybrid, 200): "
+               + (f"worst error {a['default_error']:.3g}." if np.isfinite(a['default_error'])
+                  else "not in this sweep.")
+               + f" Not run: {a['not_run']}.")
+    sections = [("Result", summary)] + sections + [
+        ("Figure", "![error against count](error_against_count.png)"),
+        ("The paper", "The paper's authors chose their frequency count by a convergence "
+         "check of this kind; their count is not in the excerpt we hold. docs/random.md: "
+         "from 200 to 400 wavenumbers (hybrid) σ changes by at most 8e-5 of its maximum "
+         "on the one-span bridge."),
+        ("Warnings", "\n".join(f"- {w}" for w in warns) or "None.")]
+    return _study.write_readme(
+        out, "Wavenumber count and grid", __doc__.split("\n\n")[0].replace("\n", " "), full,
+        sections, "python studies/frequency_count.py" + (" --full" if full else ""))
+
+
+if __name__ == "__main__":
+    args = _study.parser(__doc__).parse_args()
+    main(full=args.full, outdir=args.outdir)

@@ -137,7 +137,6 @@ def test_static_residual_needs_newmark_in_the_stepper_too():
     ({"analysis.integrator": "generalized_alpha"}, "analysis.integrator"),
 ])
 def test_static_residual_refuses_what_it_cannot_do(over, key):
-    case = modaltsb.load_case(overrides={**TINY, "reduction.system_residual": "static",
-                                         **over})
+    # refused when the case is read (case validation), before any setup
     with pytest.raises(modaltsb.errors.CaseError, match=key):
-        setup(case)
+        modaltsb.load_case(overrides={**TINY, "reduction.system_residual": "static", **over})

@@ -56,7 +56,7 @@ def test_runs_reuse_components_and_system_modes(tmp_path):
 
 
 def test_cli_cache_option(tmp_path, capsys):
-    args = ["run", "-q", "--cache", str(tmp_path / "c")]
+    args = ["run", "-q", "--cache", str(tmp_path / "c"), "-o", str(tmp_path / "out.nc")]
     for k, v in TINY.items():
         args += ["--set", f"{k}={v!r}".replace("'", '"')]
     assert main(args) == 0

@@ -42,10 +42,11 @@ SMALL = {
 
 #: A small PEM/Monte Carlo grid: the vertical profile on 4 wavenumbers of a log-wavelength
 #: grid over 1-80 m, the irregular zone starting 0.5 m ahead of the leading axle (at
-#: x = −run_in = −1 m) and tapered in over 1 m, so that σ grows from the first steps.
+#: x = −run_in = −1 m) and tapered in over 3 m, so that σ grows from the first steps
+#: (a shorter taper makes its own transient: g″ ∝ 1/taper²).
 SMALL_RANDOM = {
     "irregularity.components": ["vertical"], "irregularity.n_wavenumbers": 4,
-    "irregularity.grid": "log_wavelength", "irregularity.taper_length": 1.0,
+    "irregularity.grid": "log_wavelength", "irregularity.taper_length": 3.0,
     "irregularity.start": -0.5,
 }
 
@@ -56,6 +57,11 @@ PAPER_PEM = {"analysis.method": "pem"}
 SMALL_NOTE = ("**Small-default output**: made by `main()` with the study's small default "
               "(seconds, a one-span test case); it shows the layout of the results and "
               "answers nothing about the paper's bridge. `--full` runs the real case.")
+
+
+#: Reduced components and structures shared by the studies run in one process (the tests
+#: run them all in one): ``modaltsb.run``'s cache.
+CACHE: dict = {}
 
 
 @dataclass
@@ -76,7 +82,7 @@ def run(case, cache=None) -> Run:
     case : modaltsb.Case
         The case.
     cache : mutable mapping, optional
-        Reduced components reused between runs.
+        Reduced components reused between runs (default :data:`CACHE`).
 
     Returns
     -------
@@ -84,7 +90,7 @@ def run(case, cache=None) -> Run:
     """
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        m = measure(lambda: modaltsb.run(case, cache))
+        m = measure(lambda: modaltsb.run(case, CACHE if cache is None else cache))
     for w in caught:
         if not issubclass(w.category, modaltsb.case.CaseWarning):
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
@@ -124,7 +130,7 @@ def sup_error(a: xr.DataArray, ref: xr.DataArray) -> float:
 
 def md_table(header: list, rows: list) -> str:
     """A Markdown table (cells formatted by :func:`cell`)."""
-    lines = ["| " + " | ".join(str(h) for h in header) + " |",
+    lines = ["| " + " | ".join(str(h).replace("|", "\\|") for h in header) + " |",
              "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(cell(c) for c in r) + " |" for r in rows]
     return "\n".join(lines) + "\n"
@@ -136,7 +142,7 @@ def cell(x) -> str:
         if not np.isfinite(x):
             return "—" if np.isnan(x) else ("∞" if x > 0 else "−∞")
         return f"{x:.4g}"
-    return str(x)
+    return str(x).replace("|", "\\|")
 
 
 def write_readme(out: Path, title: str, question: str, full: bool, sections: list,

@@ -10,7 +10,7 @@ This is the check the paper's authors describe to choose their frequency count.
     python studies/frequency_count.py            small default (seconds)
     python studies/frequency_count.py --full     default case, PEM, counts 100 ... 400
 
-Small default: rigid track (the vehicle alone), the vertical profile, 0.1 s, 4
+Small default: rigid track (the vehicle alone), the vertical profile, 60 ms, 4
 wavenumbers on the log-wavelength and the uniform grid against 8 (log-wavelength).
 ``--full``: the default case (``analysis.method = "pem"``), counts 100, 150, 200, 300,
 400 on the three grids against 800 on the hybrid grid (sixteen PEM runs of the nine-span
@@ -31,9 +31,9 @@ from modaltsb.convergence import ROUNDOFF_FLOOR, STANDARD_RESPONSES
 from modaltsb.errors import CaseError
 from modaltsb.run import check_case
 
-#: Small default: the vehicle on rigid track, 0.1 s.
+#: Small default: the vehicle on rigid track, 60 ms.
 SMALL = {**_study.SMALL, **_study.SMALL_RANDOM, "track.kind": "rigid",
-         "analysis.duration": 0.1}
+         "analysis.duration": 0.06}
 
 #: The default grid of the case file (irregularity.grid, irregularity.n_wavenumbers).
 DEFAULT = ("hybrid", 200)
@@ -73,7 +73,7 @@ def main(full: bool = False, outdir=None, counts=None, grids=None, reference=Non
     ref_grid, ref_n = reference or (("hybrid", 800) if full else ("log_wavelength", 8))
     base = _study.load(full, SMALL, _study.PAPER_PEM)
     out = _study.folder("frequency_count", outdir)
-    cache: dict = {}
+    cache = _study.CACHE
 
     def grid_case(g, n):
         return base.replace({"irregularity.grid": g, "irregularity.n_wavenumbers": int(n),

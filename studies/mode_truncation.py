@@ -13,7 +13,7 @@ on rigid supports (S1: 5.72 Hz at 32.5 m).
     python studies/mode_truncation.py            small default (seconds)
     python studies/mode_truncation.py --full     default bridge, PEM, 8 wavenumbers
 
-Small default: one 10 m span on slab track, one trailer, deterministic, 50 ms, cut-offs 50
+Small default: one 10 m span on slab track, one trailer, deterministic, 40 ms, cut-offs 50
 and 200 Hz; the frequencies of one 32.5 m span of the default bridge.  ``--full``: the
 default case by PEM, compared on 8 wavenumbers per component (a log-wavelength grid over
 the band, column by column too), cut-offs 100, 200, 400, 800 Hz against the unreduced
@@ -31,8 +31,8 @@ import xarray as xr
 import modaltsb
 from modaltsb.convergence import convergence, convergence_table
 
-#: Small default: one 10 m span on slab track, 50 ms of the trailer's crossing.
-SMALL = {**_study.SMALL, "analysis.duration": 0.05}
+#: Small default: one 10 m span on slab track, 40 ms of the trailer's crossing.
+SMALL = {**_study.SMALL, "analysis.duration": 0.04}
 
 #: The paper's numbers (../shared/docs/PARAMETERS.md, Bridge): quantity → (value [Hz],
 #: source).
@@ -149,7 +149,7 @@ def main(full: bool = False, outdir=None, cutoffs=None, reference: str = "none",
         wavenumbers = 8
     out = _study.folder("mode_truncation", outdir)
     ds = convergence(case, cutoff_hz=cutoffs, reference=reference, wavenumbers=wavenumbers,
-                     log=lambda text: print(f"# {text}"))
+                     cache=_study.CACHE, log=lambda text: print(f"# {text}"))
     files = [_study.write_dataset(ds, out / "mode_truncation.nc")]
     modes, mcase = frequencies(full)
     files.append(_study.write_dataset(modes, out / "frequencies.nc"))

@@ -12,7 +12,7 @@ otherwise extrapolated along c/√(2N) from the measured N; the cost ratio at th
     python studies/pem_vs_monte_carlo.py --full     default case, PEM, N = 50, 200, 1000
 
 Small default: rigid track (the vehicle alone), one trailer at 200 km/h, the vertical
-profile on 8 wavenumbers, 0.2 s, N = 8 and 32.  ``--full``: the default case (nine spans,
+profile on 8 wavenumbers, 0.1 s, N = 8 and 32.  ``--full``: the default case (nine spans,
 eight cars, four components, 200 wavenumbers) with ``analysis.method = "pem"``; hours on
 the project's machine today (docs/random.md), minutes after the performance work.
 """
@@ -27,9 +27,9 @@ import xarray as xr
 
 from modaltsb.convergence import ROUNDOFF_FLOOR, STANDARD_RESPONSES
 
-#: Small default: the vehicle on rigid track, 0.2 s.
+#: Small default: the vehicle on rigid track, 0.1 s.
 SMALL = {**_study.SMALL, **_study.SMALL_RANDOM, "track.kind": "rigid",
-         "analysis.duration": 0.2, "irregularity.n_wavenumbers": 8}
+         "analysis.duration": 0.1, "irregularity.n_wavenumbers": 8}
 
 #: Not compared: PEM's σ of Q/P is linearised about P̄, Monte Carlo's is that of Q_j/P_j.
 NOT_COMPARABLE = ("derailment_coefficient",)
@@ -93,7 +93,7 @@ def samples_needed(n: np.ndarray, worst: np.ndarray, tol: float) -> tuple:
     reached = n[ok & (worst <= tol)]
     if reached.size:
         return int(reached.min()), "measured", c, slope
-    return int(math.ceil((c / tol) ** 2 / 2)), "extrapolated", c, slope
+    return int(math.ceil((c / tol) ** 2 / 2 - 1e-9)), "extrapolated", c, slope
 
 
 def wall_time_at(n: np.ndarray, walls: np.ndarray, n_target: float) -> tuple:
@@ -158,7 +158,7 @@ def main(full: bool = False, outdir=None, n_samples=None, tol: float = 0.02,
     ns = list(n_samples or ((50, 200, 1000) if full else (8, 32)))
     base = _study.load(full, SMALL, _study.PAPER_PEM)
     out = _study.folder("pem_vs_monte_carlo", outdir)
-    cache: dict = {}
+    cache = _study.CACHE
     pem = _study.run(base.replace({"analysis.method": "pem"}), cache)
     mcs = [_study.run(base.replace({"analysis.method": "monte_carlo",
                                     "analysis.n_samples": int(n)}), cache) for n in ns]

@@ -13,8 +13,8 @@ average-acceleration rule is of second order.
 
 Small default: one 10 m span on slab track, one trailer, 30 ms, Monte Carlo with 8 samples
 (the same samples at every Δt, so that their σ differ by the time step alone; PEM's σ in
-``--full``), Δt = 2, 1, 0.5, 0.25 ms.  ``--full``: the default case by PEM (hours per run on
-the project's machine today).
+``--full``), Δt = 1, 0.5 and 0.25 ms.  ``--full``: the default case by PEM at Δt = 2, 1, 0.5
+and 0.25 ms (hours per run on the project's machine today).
 """
 
 from __future__ import annotations
@@ -67,7 +67,8 @@ def main(full: bool = False, outdir=None, dts=None) -> xr.Dataset:
     outdir : path-like, optional
         Output folder (default ``docs/results/time_step``).
     dts : sequence of float, optional
-        Time steps [s], each dividing the largest (default 2, 1, 0.5, 0.25 ms).
+        Time steps [s], each dividing the largest (default 1, 0.5, 0.25 ms; full 2, 1,
+        0.5, 0.25 ms).
 
     Returns
     -------
@@ -76,12 +77,13 @@ def main(full: bool = False, outdir=None, dts=None) -> xr.Dataset:
         (statistic, response) [1] from the three finest, ``slope`` (statistic, response)
         [1] of log error against log Δt, ``wall_time`` (dt) [s].
     """
-    dts = sorted(dts or (2e-3, 1e-3, 5e-4, 2.5e-4), reverse=True)
+    dts = sorted(dts or ((2e-3, 1e-3, 5e-4, 2.5e-4) if full else (1e-3, 5e-4, 2.5e-4)),
+                 reverse=True)
     if len(dts) < 3:
         raise ValueError(f"dts = {dts}: at least three time steps for the observed order")
     base = _study.load(full, SMALL, _study.PAPER_PEM)
     out = _study.folder("time_step", outdir)
-    cache: dict = {}
+    cache = _study.CACHE
     runs = [_study.run(base.replace({"analysis.dt": float(h)}), cache) for h in dts]
     t = runs[0].result.time.values
     stats = [("mean", "")] + ([("std", "_std")] if "wheel_force_z_std" in runs[0].result
@@ -127,7 +129,9 @@ def main(full: bool = False, outdir=None, dts=None) -> xr.Dataset:
 
 
 def _figure(out, ds, full):
-    fig = _study.figure((9.0, 4.6))
+    from matplotlib.ticker import NullLocator
+
+    fig = _study.figure((10.0, 4.6))
     axes = fig.subplots(1, ds.sizes["statistic"], sharey=True, squeeze=False)[0]
     h = ds.dt.values[:-1]
     for ax, s in zip(axes, ds.statistic.values):
@@ -139,11 +143,14 @@ def _figure(out, ds, full):
         if np.isfinite(ref) and ref > 0:
             ax.plot(h * 1e3, ref * (h / h[0]) ** 2, "k--", lw=1, label="Δt² (order 2)")
         ax.set_xscale("log"); ax.set_yscale("log")
+        ax.set_xticks(h * 1e3, [f"{x * 1e3:g}" for x in h])
+        ax.xaxis.set_minor_locator(NullLocator())
         ax.set_xlabel("time step Δt [ms]")
         ax.set_title("mean" if s == "mean" else "σ", fontsize=10, loc="left")
         ax.grid(True, which="both", lw=0.3, alpha=0.5)
     axes[0].set_ylabel("max |y − y_finest| / max |y_finest| [-]")
-    axes[-1].legend(fontsize=7, frameon=False, loc="lower right")
+    handles, labels = axes[-1].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=7, frameon=False, loc="outside right center")
     fig.suptitle(f"Convergence in the time step ({ds.attrs['integrator']}, "
                  f"{ds.attrs['method']})", fontsize=11)
     return _study.save(fig, out / "error_against_dt.png", full)

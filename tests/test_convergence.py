@@ -170,7 +170,7 @@ def test_finest_reference_agrees_with_the_unreduced_one(modes_sweep):
                                                       rel=1e-6)
 
 
-def test_table_file_and_figure(modes_sweep, tmp_path):
+def test_table_and_file(modes_sweep, tmp_path):
     _, ds = modes_sweep
     text = convergence_table(ds)
     assert "girder_acc_z" in text and "ref≈0" in text and "all" in text
@@ -178,10 +178,9 @@ def test_table_file_and_figure(modes_sweep, tmp_path):
     assert md.startswith("| response | statistic | 2 | all |")
     back = open_result(write_netcdf(ds, tmp_path / "conv.nc"))
     xr.testing.assert_allclose(back.girder_acc_z_err_mean_max, ds.girder_acc_z_err_mean_max)
-    pytest.importorskip("matplotlib")
-    plots = pytest.importorskip("modaltsb.post.plots")
-    paths = plots.plot(back, outdir=tmp_path)
-    assert [p.name for p in paths] == ["convergence.png"]
+    assert back.truncation.attrs["long_name"] == "fixed-interface modes kept per component"
+    # modaltsb.post.plots draws this layout (kind "convergence"): tests/test_studies.py,
+    # the mode_truncation study
 
 
 def test_system_modes_counted_against_an_eigensolution():

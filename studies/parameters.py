@@ -1,0 +1,224 @@
+"""Parameters: how sensitive are the maxima of the standard responses to the fastener
+stiffness, the CA mortar stiffness, the bearing stiffness and the car suspension (±50 %)?
+
+One parameter group at a time is scaled by 0.5 and 1.5 (the others at their default
+values):
+
+- fastener stiffness: ``track.fastener_stiffness_z``, ``_y`` and ``_roll``;
+- CA mortar stiffness: ``track.cam_stiffness_z`` and ``_y``;
+- bearing stiffness: ``bridge.bearing_stiffness_z`` and ``_y``;
+- car suspension: the primary and secondary stiffnesses ``k_px``, ``k_py``, ``k_pz``,
+  ``k_sx``, ``k_sy``, ``k_sz`` of every car of the train (a ``[vehicles.<car>_k50]`` /
+  ``_k150`` table copied from the car with them scaled).
+
+Dampers stay as they are.  The maximum of a response is the largest over its elements of
+``<name>_max`` (max over time of |mean| + 3σ) for PEM, of max |y| over time for a
+deterministic run; the tornado figure shows the relative change of each maximum against
+the baseline, the widest bar on top.
+
+    python studies/parameters.py            small default (seconds)
+    python studies/parameters.py --full     default case, PEM (nine runs)
+
+Small default: one 10 m span on slab track (2.5 m fasteners), one trailer, deterministic,
+40 ms.  ``--full``: the default case by PEM (hours per run on the project's machine
+today).  A plain loop of runs; ``modaltsb.sweep`` takes it over once it has landed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import _study
+import numpy as np
+import xarray as xr
+
+from modaltsb.convergence import ROUNDOFF_FLOOR, STANDARD_RESPONSES
+from modaltsb.vehicle.train import vehicle_spec
+
+#: Small default: 40 ms of one trailer on the one-span case (2.5 m fasteners), deterministic.
+SMALL = {**_study.SMALL, "analysis.duration": 0.04, "track.fastener_spacing": 2.5}
+
+#: Parameter group → the case keys scaled together.
+GROUPS = {
+    "fastener stiffness": ("track.fastener_stiffness_z", "track.fastener_stiffness_y",
+                           "track.fastener_stiffness_roll"),
+    "CA mortar stiffness": ("track.cam_stiffness_z", "track.cam_stiffness_y"),
+    "bearing stiffness": ("bridge.bearing_stiffness_z", "bridge.bearing_stiffness_y"),
+    "car suspension": ("k_px", "k_py", "k_pz", "k_sx", "k_sy", "k_sz"),
+}
+
+#: Responses drawn in the tornado figure (where present).
+FIGURE_RESPONSES = ("girder_acc_z", "rail_disp_z", "wheel_force_z", "carbody_acc_z")
+
+
+def scaled(case, group: str, factor: float):
+    """The case with one parameter group scaled.
+
+    Parameters
+    ----------
+    case : modaltsb.Case
+        The baseline.
+    group : str
+        A key of :data:`GROUPS`.
+    factor : float
+        Scale factor [1].
+
+    Returns
+    -------
+    modaltsb.Case
+    """
+    if group != "car suspension":
+        return case.replace({k: factor * _value(case, k) for k in GROUPS[group]})
+    over, cars = {}, []
+    for name in case.train.cars:
+        kind, params, clearance = vehicle_spec(case, name)
+        if kind != "car23":
+            cars.append(name)
+            continue
+        new = f"{name}_k{round(100 * factor)}"
+        fields = {k: v for k, v in dataclasses.asdict(params).items() if k != "name"}
+        fields.update({k: factor * fields[k] for k in GROUPS[group]})
+        over.update({f"vehicles.{new}.{k}": v for k, v in fields.items()})
+        over[f"vehicles.{new}.kind"] = "car23"
+        over[f"vehicles.{new}.flange_clearance"] = clearance
+        cars.append(new)
+    over["train.cars"] = cars
+    return case.replace(over)
+
+
+def _value(case, dotted: str) -> float:
+    table, key = dotted.split(".")
+    return getattr(getattr(case, table), key)
+
+
+def maxima(ds: xr.Dataset) -> dict:
+    """The maximum of every standard response of a result (see the module docstring).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A result of ``modaltsb.run``.
+
+    Returns
+    -------
+    dict
+        Response → maximum [unit of the response]; responses below the round-off floor
+        (zero by symmetry) left out.
+    """
+    out = {}
+    for r in STANDARD_RESPONSES:
+        if r not in ds:
+            continue
+        v = float(ds[f"{r}_max"].max()) if f"{r}_max" in ds else float(abs(ds[r]).max())
+        if v > ROUNDOFF_FLOOR.get(ds[r].attrs.get("units", ""), 0.0):
+            out[r] = v
+    return out
+
+
+def main(full: bool = False, outdir=None, factors=(0.5, 1.5), groups=None) -> xr.Dataset:
+    """Baseline and each group scaled by each factor; table, tornado figure, dataset.
+
+    Parameters
+    ----------
+    full : bool
+        The default case by PEM instead of the small default.
+    outdir : path-like, optional
+        Output folder (default ``docs/results/parameters``).
+    factors : sequence of float
+        Scale factors [1] (default 0.5 and 1.5: ±50 %).
+    groups : sequence of str, optional
+        Keys of :data:`GROUPS` (default all).
+
+    Returns
+    -------
+    xarray.Dataset
+        ``maximum`` (response, group, factor) and ``baseline`` (response) [unit of the
+        response], ``change`` (response, group, factor) [1] relative to the baseline.
+    """
+    groups = list(groups or GROUPS)
+    base = _study.load(full, SMALL, _study.PAPER_PEM)
+    out = _study.folder("parameters", outdir)
+    cache = _study.CACHE
+    ref = _study.run(base, cache)
+    m0 = maxima(ref.result)
+    names = list(m0)
+    mx = np.full((len(names), len(groups), len(factors)), np.nan)
+    warns = set(ref.warnings)
+    for g, group in enumerate(groups):
+        for f, factor in enumerate(factors):
+            r = _study.run(scaled(base, group, factor), cache)
+            warns |= set(r.warnings)
+            m = maxima(r.result)
+            mx[:, g, f] = [m.get(n, np.nan) for n in names]
+    b = np.array([m0[n] for n in names])
+    ds = xr.Dataset(
+        {"maximum": (("response", "group", "factor"), mx,
+                     {"long_name": "maximum of the response (unit of the response)"}),
+         "baseline": ("response", b, {"long_name": "maximum at the default values"}),
+         "change": (("response", "group", "factor"), mx / b[:, None, None] - 1.0,
+                    {"units": "1", "long_name": "relative change of the maximum"})},
+        coords={"response": ("response", np.array(names, dtype=object)),
+                "group": ("group", np.array(groups, dtype=object)),
+                "factor": ("factor", np.asarray(factors, float),
+                           {"units": "1", "long_name": "scale factor of the group"}),
+                "units": ("response", np.array([ref.result[n].attrs.get("units", "")
+                                                for n in names], dtype=object))})
+    ds.attrs["statistic"] = ("largest over the elements of <name>_max (|mean| + 3 sigma)"
+                             if "wheel_force_z_max" in ref.result else
+                             "max over time and elements of |y|")
+    files = [_study.write_dataset(ds, out / "parameters.nc", base)]
+    if _study.plots_module() is not None:
+        files.append(_tornado(out, ds, full))
+    files.append(_readme(out, ds, full, sorted(warns)))
+    _study.done(out, files)
+    return ds
+
+
+def _tornado(out, ds, full):
+    names = [r for r in FIGURE_RESPONSES if r in ds.response.values] or \
+        list(ds.response.values[:4])
+    fig = _study.figure((10.0, 2.2 + 1.6 * ((len(names) + 1) // 2)))
+    axes = np.atleast_1d(fig.subplots((len(names) + 1) // 2, 2, squeeze=False).ravel())
+    for ax in axes[len(names):]:
+        ax.set_visible(False)
+    lo, hi = ds.factor.values.argmin(), ds.factor.values.argmax()
+    for ax, r in zip(axes, names):
+        c = 100 * ds.change.sel(response=r)
+        span = np.abs(c.isel(factor=hi) - c.isel(factor=lo)).values
+        order = np.argsort(span)
+        y = np.arange(len(order))
+        ax.barh(y, c.isel(factor=lo).values[order], color="C0",
+                label=f"× {float(ds.factor[lo]):g}")
+        ax.barh(y, c.isel(factor=hi).values[order], color="C3", alpha=0.8,
+                label=f"× {float(ds.factor[hi]):g}")
+        ax.set_yticks(y, [str(ds.group.values[i]) for i in order], fontsize=8)
+        ax.axvline(0, color="k", lw=0.8)
+        ax.set_title(f"{r} (baseline {float(ds.baseline.sel(response=r)):.3g} "
+                     f"{ds.units.sel(response=r).item()})", fontsize=9, loc="left")
+        ax.set_xlabel("change of the maximum [%]", fontsize=8)
+        ax.grid(True, axis="x", lw=0.3, alpha=0.5)
+    axes[0].legend(fontsize=7, frameon=False)
+    fig.suptitle("Sensitivity of the maxima to ±50 % of each parameter group", fontsize=11)
+    return _study.save(fig, out / "tornado.png", full)
+
+
+def _readme(out, ds, full, warns):
+    heads = ["response", "baseline"] + [f"{g}: × {f:g}" for g in ds.group.values
+                                        for f in ds.factor.values]
+    rows = [[f"{r} [{ds.units.sel(response=r).item()}]", float(ds.baseline.sel(response=r))]
+            + [f"{100 * float(ds.change.sel(response=r, group=g, factor=f)):+.3g} %"
+               for g in ds.group.values for f in ds.factor.values]
+            for r in ds.response.values]
+    sections = [
+        ("Change of the maxima", f"Statistic: {ds.attrs['statistic']}.\n\n"
+         + _study.md_table(heads, rows)),
+        ("Figure", "![tornado](tornado.png)"),
+        ("Warnings", "\n".join(f"- {w}" for w in warns) or "None.")]
+    return _study.write_readme(
+        out, "Parameter sensitivity", __doc__.split("\n\n")[0].replace("\n", " "), full,
+        sections, "python studies/parameters.py" + (" --full" if full else ""))
+
+
+if __name__ == "__main__":
+    args = _study.parser(__doc__).parse_args()
+    main(full=args.full, outdir=args.outdir)

@@ -1,0 +1,158 @@
+"""Every study of ``studies/`` runs its small default and writes its files; each is checked
+against the physics it is about (orders, trends, closed forms)."""
+
+import math
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import modaltsb
+
+STUDIES = Path(__file__).resolve().parents[1] / "studies"
+sys.path.insert(0, str(STUDIES))
+
+import frequency_count  # noqa: E402
+import hslm  # noqa: E402
+import mode_truncation  # noqa: E402
+import parameters  # noqa: E402
+import pem_vs_monte_carlo  # noqa: E402
+import speed_sweep  # noqa: E402
+import time_step  # noqa: E402
+
+pytest.importorskip("matplotlib")
+
+
+@pytest.fixture(autouse=True)
+def _quiet():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)     # contact loss of the tiny cases
+        yield
+
+
+def _written(out: Path, *names):
+    for n in names:
+        assert (out / n).is_file(), n
+    text = (out / "README.md").read_text(encoding="utf-8")
+    assert "Small-default output" in text and "**Question.**" in text
+    return text
+
+
+def test_every_study_has_a_question_and_a_small_default():
+    scripts = sorted(p.stem for p in STUDIES.glob("*.py") if not p.stem.startswith("_"))
+    assert scripts == ["frequency_count", "hslm", "mode_truncation", "parameters",
+                       "pem_vs_monte_carlo", "speed_sweep", "time_step"]
+    for name in scripts:
+        mod = sys.modules[name]
+        assert "?" in mod.__doc__.split("\n\n")[0] and "--full" in mod.__doc__
+        assert mod.main.__defaults__[0] is False          # full=False: the small default
+
+
+def test_pem_vs_monte_carlo(tmp_path):
+    ds = pem_vs_monte_carlo.main(outdir=tmp_path)
+    _written(tmp_path, "pem_vs_monte_carlo.nc", "error_against_samples.png")
+    assert list(ds.n_samples.values) == [8, 32]
+    assert "derailment_coefficient" not in ds.response.values
+    # a sample σ scatters as 1/√(2(N − 1)) about σ_PEM: at N = 32 the median of
+    # |σ_MC/σ_PEM − 1| stays within twice that for every response (a σ wrong by √2, a PSD
+    # off by a factor 2, would give 0.41), and the worst over the record shrinks with N
+    assert (ds.ratio_median.sel(n_samples=32) < 2 / math.sqrt(2 * 31)).all()
+    worst = ds.ratio_max.max("response").values
+    assert worst[1] < worst[0]
+    assert ds.attrs["n_needed"] > 32 and ds.attrs["cost_ratio"] > 0
+
+
+def test_samples_needed_and_cost_closed_forms():
+    n = np.array([50.0, 200.0, 1000.0])
+    worst = 3.0 / np.sqrt(2 * n)                       # exactly c/√(2N), c = 3
+    N, how, c, slope = pem_vs_monte_carlo.samples_needed(n, worst, 0.02)
+    assert how == "extrapolated" and c == pytest.approx(3.0)
+    assert slope == pytest.approx(-0.5) and N == math.ceil((3.0 / 0.02) ** 2 / 2)
+    assert pem_vs_monte_carlo.samples_needed(n, worst, 0.1)[:2] == (1000, "measured")
+    t, model = pem_vs_monte_carlo.wall_time_at(n, 2.0 + 0.5 * n, 4000.0)
+    assert t == pytest.approx(2002.0) and "straight line" in model
+
+
+def test_frequency_count(tmp_path):
+    ds = frequency_count.main(outdir=tmp_path)
+    _written(tmp_path, "frequency_count.nc", "error_against_count.png")
+    # the German spectrum falls as Ω⁻⁴: four log-spaced cells follow it, four uniform ones
+    # put three quarters of the grid where there is little power
+    worst = ds.worst.sel(n_wavenumbers=4)
+    assert float(worst.sel(grid="log_wavelength")) < float(worst.sel(grid="uniform"))
+    assert ds.attrs["reference"] == "log_wavelength, 8 wavenumbers"
+
+
+def test_mode_truncation_and_the_papers_frequencies(tmp_path):
+    ds = mode_truncation.main(outdir=tmp_path)
+    text = _written(tmp_path, "mode_truncation.nc", "frequencies.nc", "convergence.png")
+    assert list(ds.truncation.values) == [50.0, 200.0]
+    assert "wheel_force_z" in text and "5.58" in text
+    modes, case = mode_truncation.frequencies(False)
+    rows = {r[0]: r for r in mode_truncation.paper_table(modes, case)}
+    # our girder inputs give S1's 5.72 Hz for the girder alone on rigid supports
+    assert rows[mode_truncation.PAPER["f1_girder"][1]][2] == pytest.approx(5.72, rel=1e-3)
+    # the span's first vertical mode lies below the girder with the track's mass on rigid
+    # supports (the elastic bearings soften it), and within 10 % of it
+    t = case.track
+    rigid = mode_truncation.girder_alone_f1(case) * math.sqrt(
+        case.bridge.girder_mass / (case.bridge.girder_mass + t.slab_mass + 2 * t.rail_mass))
+    f1 = rows[mode_truncation.PAPER["f1"][1]][2]
+    assert 0.9 * rigid < f1 < rigid
+
+
+def test_time_step_shows_second_order(tmp_path):
+    ds = time_step.main(outdir=tmp_path)
+    _written(tmp_path, "time_step.nc", "error_against_dt.png")
+    # Newmark's average acceleration is of second order: the σ of the car body and the
+    # wheel force converge with p ≈ 2 from the three finest steps
+    for r in ("carbody_acc_z", "wheel_force_z"):
+        assert 1.6 < float(ds.order.sel(statistic="std", response=r)) < 2.4
+    assert 1.7 < float(ds.order.sel(statistic="std").median()) < 2.3
+
+
+def test_speed_sweep(tmp_path):
+    ds = speed_sweep.main(outdir=tmp_path)
+    text = _written(tmp_path, "speed_sweep.nc", "sweep_girder_acc_z.png")
+    assert list(ds.speed_kmh.values) == [200.0, 300.0]
+    assert "deck_acceleration" in text
+    # faster: the same profile excites higher frequencies (S(ω) = S(Ω)/v, a ~ ω²)
+    s = ds.girder_acc_z_std_max.max("span")
+    assert float(s.sel(speed_kmh=300.0)) > float(s.sel(speed_kmh=200.0))
+
+
+def test_hslm(tmp_path):
+    ds = hslm.main(outdir=tmp_path)
+    _written(tmp_path, "hslm.nc", "envelope.png")
+    # on rigid supports the model's f1 is the Euler-Bernoulli closed form
+    assert ds.attrs["f1"] == pytest.approx(ds.attrs["f1_closed_form"], rel=1e-3)
+    assert hslm.en1991_damping(32.5) == 0.01
+    assert hslm.en1991_damping(10.0) == pytest.approx(0.017)
+    (i, v1), *_ = hslm.resonance_speeds(ds.attrs["f1"], 18.0)
+    assert i == 1 and v1 == pytest.approx(3.6 * ds.attrs["f1"] * 18.0)
+    # HSLM-A1 (D = 18 m) resonates at f1 D = 363 km/h: the 360 km/h run is the largest
+    acc = ds.acc_max.sel(train="hslm_a1")
+    assert float(acc.sel(speed_kmh=360.0)) > 2 * float(acc.sel(speed_kmh=300.0))
+
+
+def test_parameters(tmp_path):
+    ds = parameters.main(outdir=tmp_path)
+    _written(tmp_path, "parameters.nc", "tornado.png")
+    # softer bearings let the girder deflect more, stiffer ones less
+    c = ds.change.sel(response="girder_disp_z", group="bearing stiffness")
+    assert float(c.sel(factor=0.5)) > 0 > float(c.sel(factor=1.5))
+
+
+def test_scaled_suspension_copies_the_car():
+    from modaltsb.vehicle.train import vehicle_spec
+
+    case = modaltsb.load_case(overrides={"train.cars": ["trailer", "motor", "trailer"]})
+    soft = parameters.scaled(case, "car suspension", 0.5)
+    assert soft.train.cars == ("trailer_k50", "motor_k50", "trailer_k50")
+    for new, old in (("trailer_k50", "trailer"), ("motor_k50", "motor")):
+        a, b = vehicle_spec(soft, new)[1], vehicle_spec(case, old)[1]
+        assert a.k_pz == 0.5 * b.k_pz and a.k_sy == 0.5 * b.k_sy and a.c_pz == b.c_pz
+    stiff = parameters.scaled(case, "bearing stiffness", 1.5)
+    assert stiff.bridge.bearing_stiffness_z == 1.5 * case.bridge.bearing_stiffness_z

@@ -28,6 +28,7 @@ from modaltsb.errors import CaseError, CaseKeyError, ModelError
 from modaltsb.results import OutputPathError, open_result
 from modaltsb.sweep import point_case, sweep
 from modaltsb.sweep.command import add_parser, main
+from modaltsb.sweep.engine import local_cluster_options
 from modaltsb.sweep.spec import dim_names, make_spec, parse_spec
 from modaltsb.sweep.store import write_sweep
 from modaltsb.sweep.summary import summarize
@@ -84,8 +85,7 @@ def _stop(procs) -> None:
 @pytest.fixture(scope="module")
 def client():
     """A LocalCluster of 2 worker processes, 1 thread each, on 127.0.0.1."""
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=":0") as cluster, \
+    with distributed.LocalCluster(**local_cluster_options(2)) as cluster, \
             distributed.Client(cluster, set_as_default=False) as c:
         yield c
 
@@ -291,8 +291,9 @@ def test_kept_time_histories_have_a_time_coordinate_per_point(client, tmp_path):
 
 
 def test_killed_sweep_resumes_with_only_the_missing_points(client, tmp_path):
-    """The sweep process is terminated after some points have their files; a rerun with
-    the same folder runs only the others and equals an uninterrupted sweep."""
+    """The sweep process (with its own LocalCluster, of one worker to start fast) is
+    terminated after some points have their files; a rerun with the same folder (on the
+    2-worker cluster) runs only the others and equals an uninterrupted sweep."""
     longer = {**LOADS, "analysis.duration": 0.5}
     case = modaltsb.load_case(overrides=longer)
     params = {"analysis.speed_kmh": "150:260:10"}                     # 12 points
@@ -300,10 +301,9 @@ def test_killed_sweep_resumes_with_only_the_missing_points(client, tmp_path):
     folder = tmp_path / "killed"
     script = ("import json, sys, modaltsb; from modaltsb.sweep import sweep; "
               "a = json.loads(sys.argv[1]); "
-              "sweep(modaltsb.load_case(overrides=a['o']), a['p'], client=a['c'], "
+              "sweep(modaltsb.load_case(overrides=a['o']), a['p'], workers=1, "
               "folder=a['f'], progress=False)")
-    arg = json.dumps({"o": longer, "p": params,
-                      "c": client.scheduler.address, "f": str(folder)})
+    arg = json.dumps({"o": longer, "p": params, "f": str(folder)})
     proc = subprocess.Popen([sys.executable, "-c", script, arg], cwd=tmp_path, env=_env(),
                             start_new_session=True, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)

@@ -3,9 +3,10 @@
 :func:`open_client` gives a ``distributed.Client``: on a ``LocalCluster`` of worker
 processes with one thread each (as many as the machine's cores unless told), on a
 scheduler at an address (``dask scheduler`` / ``dask worker`` started by the user), or the
-caller's own client.  :func:`compute` submits one preparation task per distinct structure
-(its reductions into the shared cache folder, :func:`~modaltsb.sweep.point.
-prepare_structure`) and one task per point that depends on it, then takes the results as
+caller's own client.  :func:`compute` submits the reductions first (each
+distinct component once, :func:`~modaltsb.sweep.point.reduce_into_cache`, then each
+distinct structure's system modes, :func:`~modaltsb.sweep.point.prepare_system_modes`)
+and one task per point that depends on its structure's, then takes the results as
 they arrive and hands each to a callback, which writes the point's file at once.  A worker
 lost mid-point (killed, out of memory) makes the scheduler run that point again elsewhere;
 a point that fails in the run comes back as a failed :class:`~modaltsb.sweep.point.
@@ -27,10 +28,19 @@ from typing import Callable
 
 from modaltsb.case import Case
 from modaltsb.errors import CaseError
-from modaltsb.sweep.point import PointResult, error_text, prepare_structure, run_point
+from modaltsb.sweep.point import (
+    PointResult,
+    component_keys,
+    error_text,
+    import_solvers,
+    prepare_system_modes,
+    reduce_into_cache,
+    run_point,
+)
 from modaltsb.threads import machine_cores
 
-__all__ = ["Task", "open_client", "compute", "Progress", "worker_count"]
+__all__ = ["Task", "open_client", "local_cluster_options", "compute", "Progress",
+           "worker_count"]
 
 
 @dataclass(frozen=True)
@@ -105,10 +115,29 @@ def open_client(client=None, workers: int | None = None):
     n = machine_cores() if workers is None else int(workers)
     if n < 1:
         raise CaseError(f"workers = {workers}: a local cluster needs at least 1 worker")
-    with distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                  dashboard_address=":0") as cluster, \
+    with distributed.LocalCluster(**local_cluster_options(n)) as cluster, \
             distributed.Client(cluster, set_as_default=False) as c:
         yield c
+
+
+def local_cluster_options(workers: int) -> dict:
+    """Keyword arguments of the sweep's ``distributed.LocalCluster``.
+
+    Parameters
+    ----------
+    workers : int
+        Worker processes [1].
+
+    Returns
+    -------
+    dict
+        ``workers`` processes with one thread each on 127.0.0.1, the dashboard on a free
+        port of 127.0.0.1, and no per-worker memory limit (a point needs the memory of its
+        run, ``modaltsb describe``; Dask's default would restart a worker past 1/workers of
+        the machine's memory).
+    """
+    return dict(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                dashboard_address="127.0.0.1:0", memory_limit=0)
 
 
 def worker_count(client) -> int:
@@ -218,21 +247,22 @@ def compute(client, tasks: list[Task], cache_folder: str, keep_time: bool, error
         ModelError or SolverError).
     """
     distributed = _distributed()
+    client.run(import_solvers, on_error="ignore")        # the workers connected now
     tag = uuid.uuid4().hex[:8]
-    prepared = {}
-    for t in tasks:
-        if t.structure is not None and t.structure not in prepared:
-            prepared[t.structure] = client.submit(
-                prepare_structure, t.case, cache_folder, pure=False,
-                key=f"modaltsb-prepare-{len(prepared)}-{tag}")
+    needs, preparations, refused = _preparations(client, tasks, cache_folder, tag)
     futures = {}
-    for t in tasks:
-        f = client.submit(run_point, t.case, cache_folder, keep_time,
-                          prepared.get(t.structure), pure=False,
-                          key=f"modaltsb-point-{t.flat}-{tag}")
-        futures[f] = t
     stored = 0
     try:
+        for t in tasks:
+            if t.structure in refused:
+                on_result(t, refused[t.structure])
+                if errors == "raise":
+                    raise refused[t.structure].exception
+                continue
+            f = client.submit(run_point, t.case, cache_folder, keep_time,
+                              *needs.get(t.structure, ()), pure=False,
+                              key=f"modaltsb-point-{t.flat}-{tag}")
+            futures[f] = t
         for f in distributed.as_completed(list(futures), loop=client.loop):
             t = futures.pop(f)
             try:
@@ -243,14 +273,53 @@ def compute(client, tasks: list[Task], cache_folder: str, keep_time: bool, error
             on_result(t, result)
             if result.status != "ok" and errors == "raise":
                 raise result.exception
-        for p in prepared.values():
+        for p in preparations:
             try:
                 stored += p.result().stored
             except Exception:                  # lost: its points said so already
                 pass
     finally:
-        client.cancel(list(futures) + list(prepared.values()))
+        client.cancel(list(futures) + preparations)
     return stored
+
+
+def _preparations(client, tasks: list[Task], cache_folder: str, tag: str):
+    """The reduction tasks: each distinct component once, then each distinct structure's
+    system modes once (after its components).
+
+    Returns ``(needs, preparations, refused)``: the futures each structure's points wait
+    for, every preparation future, and the structures whose layout could not be built
+    (their failed result)."""
+    components: dict = {}
+    needs: dict = {}
+    refused: dict = {}
+    preparations = []
+    for t in tasks:
+        if t.structure is None or t.structure in needs or t.structure in refused:
+            continue
+        t0 = time.perf_counter()
+        try:
+            keys = component_keys(t.case)
+        except Exception as exc:                 # the structure cannot be built
+            refused[t.structure] = PointResult(
+                "failed", error=error_text(exc), exception=exc,
+                wall_time=time.perf_counter() - t0)
+            continue
+        mine = []
+        for kind, key in keys.items():
+            if key not in components:
+                components[key] = client.submit(
+                    reduce_into_cache, t.case, kind, cache_folder, pure=False,
+                    key=f"modaltsb-reduce-{kind}-{len(components)}-{tag}")
+                preparations.append(components[key])
+            mine.append(components[key])
+        if t.case.reduction.system_modes == "truncated":
+            modes = client.submit(prepare_system_modes, t.case, cache_folder, *mine,
+                                  pure=False, key=f"modaltsb-modes-{len(needs)}-{tag}")
+            preparations.append(modes)
+            mine = [modes]
+        needs[t.structure] = mine
+    return needs, preparations, refused
 
 
 def _lost(exc: BaseException) -> PointResult:

@@ -2,14 +2,14 @@
 
 A worker gets a case (small, picklable) and the path of the reduction cache folder, and
 sends back a :class:`PointResult`: the summary of the run (``modaltsb.sweep.summary``), its
-wall time, and how many reduction cache entries it computed.  The structure's reductions
-(the Craig–Bampton components and the system modes, keyed structurally as in
-:func:`modaltsb.solvers.deterministic.setup`) are computed once per distinct structure by
-:func:`prepare_structure` before the points of that structure start, and the points read
-them from the :class:`~modaltsb.cache.DiskCache` folder: nothing big travels through the
-scheduler.  A point runs with one BLAS thread and ``analysis.workers = 1`` (set by the
-sweep for PEM and Monte Carlo), so that the cluster's worker processes are the only
-parallelism.
+wall time, and how many reduction cache entries it computed.  The reductions, keyed
+structurally as in :func:`modaltsb.solvers.deterministic.setup`, are computed before the
+points that need them: each distinct component once (:func:`reduce_into_cache`, whichever
+structures share it), then each distinct structure's system modes once
+(:func:`prepare_system_modes`); the points read them from the
+:class:`~modaltsb.cache.DiskCache` folder, so nothing big travels through the scheduler.
+A point runs with one BLAS thread and ``analysis.workers = 1`` (set by the sweep for PEM
+and Monte Carlo), so that the cluster's worker processes are the only parallelism.
 """
 
 from __future__ import annotations
@@ -28,7 +28,8 @@ from modaltsb.sweep.summary import summarize
 from modaltsb.threads import blas_threads
 
 __all__ = ["PointResult", "CountingCache", "structure_key", "system_modes_key",
-           "prepare_structure", "run_point", "error_text"]
+           "component_keys", "reduce_into_cache", "prepare_system_modes", "run_point",
+           "import_solvers", "error_text"]
 
 
 @dataclass
@@ -124,6 +125,16 @@ def system_modes_key(case: Case) -> tuple:
     return ("system_modes", case.track, case.bridge, case.approach, case.reduction)
 
 
+def import_solvers() -> None:
+    """Import the solvers on a worker before its first point (so that a point's wall time
+    is its run, not the worker's first imports)."""
+    import modaltsb.reduction.system_modes  # noqa: F401
+    import modaltsb.run  # noqa: F401
+    import modaltsb.solvers.deterministic  # noqa: F401
+    import modaltsb.solvers.montecarlo  # noqa: F401
+    import modaltsb.solvers.pem  # noqa: F401
+
+
 def error_text(exc: BaseException) -> str:
     """``"ExceptionType: message"`` on one line.
 
@@ -149,12 +160,73 @@ def _failure(exc: BaseException, t0: float, stored: int = 0) -> PointResult:
                        stored=stored, exception=exc)
 
 
-def prepare_structure(case: Case, cache_folder: str) -> PointResult:
-    """Compute a structure's reductions into the cache before its points run.
+def component_keys(case: Case) -> dict[str, tuple]:
+    """The cache key of each component of a case's structure, as
+    :func:`~modaltsb.reduction.synthesis.build_structure` uses them.
 
-    Builds and reduces the structure (:func:`~modaltsb.reduction.synthesis.build_structure`
-    with the cache) and, for ``reduction.system_modes = "truncated"``, its system modes,
-    stored under :func:`system_modes_key` exactly as ``setup`` would store them.
+    Parameters
+    ----------
+    case : Case
+        A case with a structure (not rigid track).
+
+    Returns
+    -------
+    dict
+        Component kind (``span``, ``approach``, ``pier``) → ``(component key, reduction
+        table)``; equal keys are one reduction, whichever structure needs it.
+    """
+    from modaltsb.structure.builder import build_layout
+
+    return {kind: (comp.key, case.reduction)
+            for kind, comp in build_layout(case).components.items()}
+
+
+def _failed(prepared) -> PointResult | None:
+    return next((p for p in prepared if p is not None and p.status != "ok"), None)
+
+
+def reduce_into_cache(case: Case, kind: str, cache_folder: str) -> PointResult:
+    """Reduce one component of a case's structure into the cache (a worker's task).
+
+    Parameters
+    ----------
+    case : Case
+        A case whose structure has the component.
+    kind : str
+        The component kind (:func:`component_keys`).
+    cache_folder : str
+        The reduction cache folder.
+
+    Returns
+    -------
+    PointResult
+        ok with ``stored`` the entries computed (0 when it was there already), or failed.
+    """
+    from modaltsb.reduction.craig_bampton import reduce_component
+    from modaltsb.structure.builder import build_layout
+
+    t0 = time.perf_counter()
+    cache = None
+    try:
+        with blas_threads():
+            cache = CountingCache(cache_folder)
+            comp = build_layout(case).components[kind]
+            key = (comp.key, case.reduction)
+            if key not in cache:
+                cache[key] = reduce_component(comp, case.reduction)
+    except Exception as exc:
+        return _failure(exc, t0, 0 if cache is None else cache.stored)
+    return PointResult("ok", wall_time=time.perf_counter() - t0, stored=cache.stored)
+
+
+def prepare_system_modes(case: Case, cache_folder: str, *components: PointResult
+                         ) -> PointResult:
+    """Compute a structure's system modes into the cache, after its components.
+
+    Assembles the structure from the reduced components in the cache
+    (:func:`~modaltsb.reduction.synthesis.build_structure`) and stores its system modes
+    under :func:`system_modes_key`, exactly as ``setup`` would
+    (``reduction.system_modes = "truncated"``).
 
     Parameters
     ----------
@@ -162,15 +234,21 @@ def prepare_structure(case: Case, cache_folder: str) -> PointResult:
         Any point's case of that structure (:func:`structure_key`).
     cache_folder : str
         The reduction cache folder.
+    *components : PointResult
+        The results of the structure's :func:`reduce_into_cache` tasks; a failed one fails
+        this task with its error.
 
     Returns
     -------
     PointResult
-        ``status`` ok with ``stored`` the entries computed, or failed with the error.
+        ok with ``stored`` the entries computed, or failed with the error.
     """
     from modaltsb.reduction.synthesis import build_structure
     from modaltsb.reduction.system_modes import system_modes
 
+    failed = _failed(components)
+    if failed is not None:
+        return failed
     t0 = time.perf_counter()
     cache = None
     try:
@@ -178,7 +256,7 @@ def prepare_structure(case: Case, cache_folder: str) -> PointResult:
             cache = CountingCache(cache_folder)
             S = build_structure(case, cache)
             red = case.reduction
-            if red.system_modes == "truncated" and system_modes_key(case) not in cache:
+            if system_modes_key(case) not in cache:
                 modal = system_modes(S, red.system_cutoff_hz, red.system_damping)
                 if red.system_residual == "static":
                     modal = dataclasses.replace(modal, residual_K=S.K)
@@ -189,7 +267,7 @@ def prepare_structure(case: Case, cache_folder: str) -> PointResult:
 
 
 def run_point(case: Case, cache_folder: str, keep_time: bool,
-              prepared: PointResult | None = None) -> PointResult:
+              *prepared: PointResult) -> PointResult:
     """Run one point and summarise it (on a worker).
 
     Parameters
@@ -200,9 +278,10 @@ def run_point(case: Case, cache_folder: str, keep_time: bool,
         The reduction cache folder.
     keep_time : bool
         Keep the time histories in the summary.
-    prepared : PointResult, optional
-        The result of the structure's :func:`prepare_structure`; a failed preparation fails
-        the point with its error, without running.
+    *prepared : PointResult
+        The results of the structure's preparation tasks (:func:`reduce_into_cache`,
+        :func:`prepare_system_modes`); a failed one fails the point with its error,
+        without running.
 
     Returns
     -------
@@ -212,9 +291,10 @@ def run_point(case: Case, cache_folder: str, keep_time: bool,
     """
     from modaltsb.run import run
 
+    failed = _failed(prepared)
+    if failed is not None:
+        return PointResult("failed", error=failed.error, exception=failed.exception)
     t0 = time.perf_counter()
-    if prepared is not None and prepared.status != "ok":
-        return PointResult("failed", error=prepared.error, exception=prepared.exception)
     cache = None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

@@ -102,8 +102,9 @@ def summarize(ds: xr.Dataset, keep_time: bool = False) -> xr.Dataset:
             out[f"{name}_max"] = _with(_abs_max(x), units, f"max over time of |{what}|",
                                        "time: maximum_absolute_value")
             continue
-        out[f"{name}_max"] = ds[f"{name}_max"].copy()
-        out[f"{name}_peak"] = ds[f"{name}_peak"].copy()
+        for stat in ("_max", "_peak"):               # the run's own statistics
+            if f"{name}{stat}" in ds:
+                out[f"{name}{stat}"] = ds[f"{name}{stat}"].copy()
         out[f"{name}_mean_max"] = _with(_abs_max(x), units,
                                         f"max over time of |mean| of {what}",
                                         "time: maximum_absolute_value realization: mean")

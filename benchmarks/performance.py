@@ -2,7 +2,8 @@
 
     python benchmarks/performance.py [--only KEY ...] [--repeat N] [--full]
 
-KEY: deterministic, deterministic-cb, pem, monte-carlo, two-span-pem, hslm, hslm-modal.
+KEY: deterministic, deterministic-cb, pem, monte-carlo, two-span-pem, two-span-pem-modal,
+hslm, hslm-modal.
 
 Every run happens in a fresh child process, so that its peak memory (``ru_maxrss`` of the
 child, from the OS) is its own; wall times are medians over ``--repeat`` runs.  Without
@@ -77,6 +78,13 @@ HSLM = {"track.kind": "none", "bridge.supports": "rigid", "train.cars": ["hslm_a
 HSLM_MODAL = {**HSLM, "reduction.system_modes": "truncated",
               "reduction.system_damping": "diagonal", "reduction.system_cutoff_hz": 500.0}
 
+#: The same on the structure's system modes to 500 Hz with diagonal damping and the
+#: static residual (the fast path for many columns, docs/random.md).
+TWO_SPAN_PEM_MODAL = {**TWO_SPAN_PEM, "reduction.system_modes": "truncated",
+                      "reduction.system_damping": "diagonal",
+                      "reduction.system_residual": "static",
+                      "reduction.system_cutoff_hz": 500.0}
+
 #: Targets whose structure's reduction is cached before the timed run.
 WARM = {"hslm-modal"}
 
@@ -91,6 +99,8 @@ TARGETS = {
     "monte-carlo": ("default Monte Carlo N = 200, exact FE",
                     {**EXACT, "analysis.method": "monte_carlo"}, 300.0, None, 0.02),
     "two-span-pem": ("2-span one-motor-car PEM", TWO_SPAN_PEM, 60.0, None, 0.05),
+    "two-span-pem-modal": ("2-span one-motor-car PEM, system modes to 500 Hz",
+                           TWO_SPAN_PEM_MODAL, 60.0, None, 0.05),
     "hslm": ("HSLM-A1 over 9 spans, exact FE", HSLM, 1.0, None, 0.0),
     "hslm-modal": ("HSLM-A1 over 9 spans, system modes to 500 Hz (cached)", HSLM_MODAL, 1.0,
                    None, 0.0),

@@ -105,12 +105,22 @@ def folder(study: str, outdir=None) -> Path:
     return p
 
 
-def load(full: bool, small: dict, full_overrides: dict | None = None,
-         extra: dict | None = None):
+def as_overrides(overrides) -> dict:
+    """Dotted keys from a dict or from ``KEY=VALUE`` strings (values parsed as TOML)."""
+    from modaltsb.case import parse_override
+
+    if overrides is None:
+        return {}
+    if isinstance(overrides, dict):
+        return dict(overrides)
+    return dict(parse_override(text) for text in overrides)
+
+
+def load(full: bool, small: dict, full_overrides: dict | None = None, extra=None):
     """The study's case: the default case with ``full_overrides`` (``full``) or the
-    small case ``small``, then ``extra`` (dotted keys)."""
+    small case ``small``, then ``extra`` (:func:`as_overrides`)."""
     over = dict(full_overrides or {}) if full else dict(small)
-    over.update(extra or {})
+    over.update(as_overrides(extra))
     return modaltsb.load_case(overrides=over)
 
 
@@ -126,6 +136,24 @@ def sup_error(a: xr.DataArray, ref: xr.DataArray) -> float:
     if not den > 0:
         return math.nan
     return float(np.nanmax(np.abs(np.asarray(a.values, float) - r)) / den)
+
+
+def random_responses(ds: xr.Dataset, exclude=()) -> list:
+    """The standard responses of a random result whose σ rises above the round-off floor
+    of their unit (not zero by symmetry), in the order of ``STANDARD_RESPONSES``.
+
+    Raises ValueError when there is none: the run ended before the wheels reached the
+    irregular zone."""
+    from modaltsb.convergence import ROUNDOFF_FLOOR, STANDARD_RESPONSES
+
+    names = [r for r in STANDARD_RESPONSES if f"{r}_std" in ds and r not in exclude
+             and np.nanmax(ds[f"{r}_std"].values)
+             > ROUNDOFF_FLOOR.get(ds[f"{r}_std"].attrs.get("units", ""), 0.0)]
+    if not names:
+        raise ValueError("no response has a sigma above the round-off floor: the run ends "
+                         "before the wheels reach the irregular zone (irregularity.start); "
+                         "lengthen analysis.duration")
+    return names
 
 
 def md_table(header: list, rows: list) -> str:
@@ -204,12 +232,15 @@ def plots_module():
 
 
 def parser(doc: str) -> argparse.ArgumentParser:
-    """The command line of a study: ``--full`` and ``-o DIR``."""
+    """The command line of a study: ``--full``, ``-o DIR`` and ``--set KEY=VALUE``."""
     p = argparse.ArgumentParser(description=doc.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--full", action="store_true",
                    help="the real default case (long: minutes to hours; see the docstring)")
     p.add_argument("-o", "--outdir", help="output folder (default docs/results/<study>)")
+    p.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="KEY=VALUE", help="override a case key (repeatable), after the "
+                                             "study's own")
     return p
 
 

@@ -27,7 +27,6 @@ import _study
 import numpy as np
 import xarray as xr
 
-from modaltsb.convergence import ROUNDOFF_FLOOR, STANDARD_RESPONSES
 from modaltsb.errors import CaseError
 from modaltsb.run import check_case
 
@@ -39,7 +38,7 @@ SMALL = {**_study.SMALL, **_study.SMALL_RANDOM, "track.kind": "rigid",
 DEFAULT = ("hybrid", 200)
 
 
-def main(full: bool = False, outdir=None, counts=None, grids=None, reference=None,
+def main(full: bool = False, outdir=None, overrides=None, counts=None, grids=None, reference=None,
          tol: float = 0.01) -> xr.Dataset:
     """PEM for each grid and count against a fine reference; table, figure, dataset.
 
@@ -49,6 +48,8 @@ def main(full: bool = False, outdir=None, counts=None, grids=None, reference=Non
         The default case instead of the small default.
     outdir : path-like, optional
         Output folder (default ``docs/results/frequency_count``).
+    overrides : dict or list of str, optional
+        Case keys applied last (dotted keys, or ``KEY=VALUE`` strings as ``--set``).
     counts : sequence of int, optional
         Wavenumber counts (default 4; full 100, 150, 200, 300, 400).
     grids : sequence of str, optional
@@ -71,7 +72,7 @@ def main(full: bool = False, outdir=None, counts=None, grids=None, reference=Non
     grids = list(grids or (("hybrid", "log_wavelength", "uniform") if full
                            else ("log_wavelength", "uniform")))
     ref_grid, ref_n = reference or (("hybrid", 800) if full else ("log_wavelength", 8))
-    base = _study.load(full, SMALL, _study.PAPER_PEM)
+    base = _study.load(full, SMALL, _study.PAPER_PEM, overrides)
     out = _study.folder("frequency_count", outdir)
     cache = _study.CACHE
 
@@ -80,9 +81,7 @@ def main(full: bool = False, outdir=None, counts=None, grids=None, reference=Non
                              "analysis.method": "pem"})
 
     ref = _study.run(grid_case(ref_grid, ref_n), cache)
-    names = [r for r in STANDARD_RESPONSES if f"{r}_std" in ref.result and
-             np.nanmax(ref.result[f"{r}_std"].values)
-             > ROUNDOFF_FLOOR.get(ref.result[f"{r}_std"].attrs.get("units", ""), 0.0)]
+    names = _study.random_responses(ref.result)
     err = np.full((len(names), len(grids), len(counts)), np.nan)
     wall = np.full((len(grids), len(counts)), np.nan)
     refused, warns = [], set(ref.warnings)
@@ -188,4 +187,4 @@ def _readme(out, ds, full, warns):
 
 if __name__ == "__main__":
     args = _study.parser(__doc__).parse_args()
-    main(full=args.full, outdir=args.outdir)
+    main(full=args.full, outdir=args.outdir, overrides=args.overrides)

@@ -65,7 +65,7 @@ def en1991_damping(span_length: float) -> float:
     return 0.01 + (0.0007 * (20.0 - span_length) if span_length < 20.0 else 0.0)
 
 
-def bridge_case(n_spans: int):
+def bridge_case(n_spans: int, overrides=None):
     """The HSLM model of the default bridge: ``n_spans`` girders, track mass on the girders,
     rigid supports, EN damping, system modes (see the module docstring).
 
@@ -73,6 +73,8 @@ def bridge_case(n_spans: int):
     ----------
     n_spans : int
         Number of spans.
+    overrides : dict or list of str, optional
+        Case keys applied last (dotted keys, or ``KEY=VALUE`` strings).
 
     Returns
     -------
@@ -86,10 +88,11 @@ def bridge_case(n_spans: int):
         "bridge.girder_mass": m, "analysis.method": "deterministic",
         "bridge.damping_ratio": en1991_damping(d.bridge.span_length)})
     f1, f3, fc = deck_cutoff(case)
-    return case.replace({
+    case = case.replace({
         "bridge.rayleigh_band_hz": [f1, f3], "analysis.resolve_hz": fc,
         "reduction.system_modes": "truncated", "reduction.system_cutoff_hz": 2 * fc,
         "reduction.system_damping": "diagonal", "reduction.system_residual": "static"})
+    return case.replace(_study.as_overrides(overrides)) if overrides else case
 
 
 def first_frequency(case) -> float:
@@ -133,7 +136,7 @@ def resonance_speeds(f1: float, D: float, v_range=(150.0, 420.0), i_max: int = 4
             if v_range[0] <= 3.6 * f1 * D / i <= v_range[1]]
 
 
-def main(full: bool = False, outdir=None, trains=None, speeds=None) -> xr.Dataset:
+def main(full: bool = False, outdir=None, overrides=None, trains=None, speeds=None) -> xr.Dataset:
     """Every train at every speed; envelope, resonance speeds, limits; figure and table.
 
     Parameters
@@ -142,6 +145,8 @@ def main(full: bool = False, outdir=None, trains=None, speeds=None) -> xr.Datase
         Nine spans, the ten trains and 150 … 420 km/h instead of the small default.
     outdir : path-like, optional
         Output folder (default ``docs/results/hslm``).
+    overrides : dict or list of str, optional
+        Case keys applied last (dotted keys, or ``KEY=VALUE`` strings as ``--set``).
     trains : sequence of str, optional
         Built-in train names (default hslm_a1; full hslm_a1 … hslm_a10).
     speeds : sequence of float, optional
@@ -156,7 +161,7 @@ def main(full: bool = False, outdir=None, trains=None, speeds=None) -> xr.Datase
     """
     trains = list(trains or (TRAINS if full else ("hslm_a1",)))
     speeds = list(speeds or (np.arange(150.0, 421.0, 5.0) if full else (300.0, 330.0, 360.0)))
-    base = bridge_case(9 if full else 1)
+    base = bridge_case(9 if full else 1, overrides)
     f1_cf, f3, fc = deck_cutoff(base)
     f1 = first_frequency(base)
     out = _study.folder("hslm", outdir)
@@ -291,4 +296,4 @@ def _readme(out, res, full, warns):
 
 if __name__ == "__main__":
     args = _study.parser(__doc__).parse_args()
-    main(full=args.full, outdir=args.outdir)
+    main(full=args.full, outdir=args.outdir, overrides=args.overrides)

@@ -98,7 +98,9 @@ def paper_table(modes: xr.Dataset, case) -> list:
     """
     f, label = modes.frequency.values, list(modes.label.values)
     i1 = label.index("girder vertical") if "girder vertical" in label else 0
-    i2 = 1 if i1 == 0 else 0
+    # the second kind of motion: nine equal spans give nine girder-vertical modes first
+    i2 = next((i for i, lab in enumerate(label) if lab != label[i1]), len(label) - 1)
+    n1 = sum(1 for lab in label[:i2] if lab == label[i1])
     t = case.track
     m_track = t.slab_mass + 2 * t.rail_mass if t.kind == "slab" else 0.0
     with_track = girder_alone_f1(case) * math.sqrt(case.bridge.girder_mass
@@ -110,9 +112,14 @@ def paper_table(modes: xr.Dataset, case) -> list:
 
     return [
         row("f1", float(f[i1]), f"mode {i1 + 1}, {label[i1]}",
-            f"the girder with the track's mass on rigid supports gives {with_track:.3f} Hz; "
-            "the elastic bearings (bridge.bearing_stiffness_z) lower it further"),
-        row("f2", float(f[i2]), f"mode {i2 + 1}, {label[i2]}",
+            f"the girder with the track's mass on rigid supports gives {with_track:.4g} Hz "
+            f"({100 * (with_track / PAPER['f1'][0] - 1):+.2g} % from the paper's): the "
+            "paper's value fits rigid supports, and our elastic bearings "
+            f"(bridge.bearing_stiffness_z = {case.bridge.bearing_stiffness_z:.3g} N/m each) "
+            "lower f1"),
+        row("f2", float(f[i2]), f"mode {i2 + 1}, {label[i2]}: the lowest mode of another "
+            f"motion than f1" + (f" (after {n1} {label[i1]} modes of the equal spans, "
+                                 f"{f[i1]:.4g}-{f[i2 - 1]:.4g} Hz)" if n1 > 1 else ""),
             "the paper does not say which motion its second frequency is; lateral girder "
             "modes depend on the bearings' lateral stiffness and the piers (assumed "
             "values, PARAMETERS.md)"),
@@ -121,7 +128,7 @@ def paper_table(modes: xr.Dataset, case) -> list:
     ]
 
 
-def main(full: bool = False, outdir=None, cutoffs=None, reference: str = "none",
+def main(full: bool = False, outdir=None, overrides=None, cutoffs=None, reference: str = "none",
          wavenumbers: int | None = None) -> xr.Dataset:
     """The convergence check and the frequency comparison; table, figures, datasets.
 
@@ -131,6 +138,8 @@ def main(full: bool = False, outdir=None, cutoffs=None, reference: str = "none",
         The default case by PEM instead of the small default.
     outdir : path-like, optional
         Output folder (default ``docs/results/mode_truncation``).
+    overrides : dict or list of str, optional
+        Case keys applied last (dotted keys, or ``KEY=VALUE`` strings as ``--set``).
     cutoffs : sequence of float, optional
         Fixed-interface mode cut-offs [Hz] (default 50, 200; full 100, 200, 400, 800).
     reference : {"none", "finest"}
@@ -144,14 +153,14 @@ def main(full: bool = False, outdir=None, cutoffs=None, reference: str = "none",
         The convergence dataset (:func:`modaltsb.convergence.convergence`).
     """
     cutoffs = list(cutoffs or ((100.0, 200.0, 400.0, 800.0) if full else (50.0, 200.0)))
-    case = _study.load(full, SMALL, _study.PAPER_PEM)
+    case = _study.load(full, SMALL, _study.PAPER_PEM, overrides)
     if full and wavenumbers is None:
         wavenumbers = 8
     out = _study.folder("mode_truncation", outdir)
     ds = convergence(case, cutoff_hz=cutoffs, reference=reference, wavenumbers=wavenumbers,
                      cache=_study.CACHE, log=lambda text: print(f"# {text}"))
     files = [_study.write_dataset(ds, out / "mode_truncation.nc")]
-    modes, mcase = frequencies(full)
+    modes, mcase = frequencies(full, 24 if full else 12)
     files.append(_study.write_dataset(modes, out / "frequencies.nc"))
     plots = _study.plots_module()
     if plots is not None:
@@ -189,4 +198,4 @@ def _readme(out, ds, modes, mcase, rows, full, figure):
 
 if __name__ == "__main__":
     args = _study.parser(__doc__).parse_args()
-    main(full=args.full, outdir=args.outdir)
+    main(full=args.full, outdir=args.outdir, overrides=args.overrides)

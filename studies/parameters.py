@@ -115,7 +115,8 @@ def maxima(ds: xr.Dataset) -> dict:
     return out
 
 
-def main(full: bool = False, outdir=None, factors=(0.5, 1.5), groups=None) -> xr.Dataset:
+def main(full: bool = False, outdir=None, overrides=None, factors=(0.5, 1.5),
+         groups=None) -> xr.Dataset:
     """Baseline and each group scaled by each factor; table, tornado figure, dataset.
 
     Parameters
@@ -124,6 +125,8 @@ def main(full: bool = False, outdir=None, factors=(0.5, 1.5), groups=None) -> xr
         The default case by PEM instead of the small default.
     outdir : path-like, optional
         Output folder (default ``docs/results/parameters``).
+    overrides : dict or list of str, optional
+        Case keys applied last (dotted keys, or ``KEY=VALUE`` strings as ``--set``).
     factors : sequence of float
         Scale factors [1] (default 0.5 and 1.5: ±50 %).
     groups : sequence of str, optional
@@ -136,7 +139,7 @@ def main(full: bool = False, outdir=None, factors=(0.5, 1.5), groups=None) -> xr
         response], ``change`` (response, group, factor) [1] relative to the baseline.
     """
     groups = list(groups or GROUPS)
-    base = _study.load(full, SMALL, _study.PAPER_PEM)
+    base = _study.load(full, SMALL, _study.PAPER_PEM, overrides)
     out = _study.folder("parameters", outdir)
     cache = _study.CACHE
     ref = _study.run(base, cache)
@@ -221,4 +224,4 @@ def _readme(out, ds, full, warns):
 
 if __name__ == "__main__":
     args = _study.parser(__doc__).parse_args()
-    main(full=args.full, outdir=args.outdir)
+    main(full=args.full, outdir=args.outdir, overrides=args.overrides)

@@ -25,8 +25,6 @@ import _study
 import numpy as np
 import xarray as xr
 
-from modaltsb.convergence import ROUNDOFF_FLOOR, STANDARD_RESPONSES
-
 #: Small default: the vehicle on rigid track, 0.1 s.
 SMALL = {**_study.SMALL, **_study.SMALL_RANDOM, "track.kind": "rigid",
          "analysis.duration": 0.1, "irregularity.n_wavenumbers": 8}
@@ -58,11 +56,6 @@ def ratio_errors(s_mc: xr.DataArray, s_pem: xr.DataArray, threshold: float) -> t
         return math.nan, math.nan
     r = np.abs(m[keep] / p[keep] - 1.0)
     return float(np.max(r)), float(np.median(r))
-
-
-def _alive(s: xr.DataArray) -> bool:
-    """Whether σ rises above the round-off floor of its unit (not zero by symmetry)."""
-    return bool(np.nanmax(s.values) > ROUNDOFF_FLOOR.get(s.attrs.get("units", ""), 0.0))
 
 
 def samples_needed(n: np.ndarray, worst: np.ndarray, tol: float) -> tuple:
@@ -128,7 +121,7 @@ def wall_time_at(n: np.ndarray, walls: np.ndarray, n_target: float) -> tuple:
                                                f"N = {int(n[k])} (an overestimate)")
 
 
-def main(full: bool = False, outdir=None, n_samples=None, tol: float = 0.02,
+def main(full: bool = False, outdir=None, overrides=None, n_samples=None, tol: float = 0.02,
          threshold: float = 0.1, figures: int | None = None) -> xr.Dataset:
     """Run PEM and Monte Carlo with each N; write the table, figures and dataset.
 
@@ -138,6 +131,8 @@ def main(full: bool = False, outdir=None, n_samples=None, tol: float = 0.02,
         The default case (PEM, N = 50, 200, 1000) instead of the small default.
     outdir : path-like, optional
         Output folder (default ``docs/results/pem_vs_monte_carlo``).
+    overrides : dict or list of str, optional
+        Case keys applied last (dotted keys, or ``KEY=VALUE`` strings as ``--set``).
     n_samples : sequence of int, optional
         Monte Carlo sample counts (default 8, 32; full 50, 200, 1000).
     tol : float
@@ -156,14 +151,13 @@ def main(full: bool = False, outdir=None, n_samples=None, tol: float = 0.02,
         ``n_needed_how``, ``cost_ratio``.
     """
     ns = list(n_samples or ((50, 200, 1000) if full else (8, 32)))
-    base = _study.load(full, SMALL, _study.PAPER_PEM)
+    base = _study.load(full, SMALL, _study.PAPER_PEM, overrides)
     out = _study.folder("pem_vs_monte_carlo", outdir)
     cache = _study.CACHE
     pem = _study.run(base.replace({"analysis.method": "pem"}), cache)
     mcs = [_study.run(base.replace({"analysis.method": "monte_carlo",
                                     "analysis.n_samples": int(n)}), cache) for n in ns]
-    names = [r for r in STANDARD_RESPONSES if f"{r}_std" in pem.result
-             and r not in NOT_COMPARABLE and _alive(pem.result[f"{r}_std"])]
+    names = _study.random_responses(pem.result, exclude=NOT_COMPARABLE)
     err = np.full((len(names), len(ns)), np.nan)
     rmax, rmed = err.copy(), err.copy()
     for i, r in enumerate(names):
@@ -275,7 +269,7 @@ def _readme(out, ds, full, pem, mcs):
                f"{a['fitted_slope']:.3g} (−0.5 expected). Its wall time there: about "
                f"{a['wall_time_at_n_needed']:.3g} s ({a['cost_model']}), "
                f"**{a['cost_ratio']:.3g} ×** PEM's {a['wall_time_pem']:.3g} s "
-               f"({a['n_pseudo_columns']} real pseudo columns).")
+               f"({a['n_pseudo_columns']} pseudo columns).")
     warn = sorted({w for r in [pem, *mcs] for w in r.warnings})
     sections = [
         ("Accuracy of Monte Carlo against PEM",
@@ -306,4 +300,4 @@ def _readme(out, ds, full, pem, mcs):
 
 if __name__ == "__main__":
     args = _study.parser(__doc__).parse_args()
-    main(full=args.full, outdir=args.outdir)
+    main(full=args.full, outdir=args.outdir, overrides=args.overrides)

@@ -60,7 +60,7 @@ def statistics(ds: xr.Dataset) -> xr.Dataset:
     return out
 
 
-def main(full: bool = False, outdir=None, speeds=None) -> xr.Dataset:
+def main(full: bool = False, outdir=None, overrides=None, speeds=None) -> xr.Dataset:
     """PEM at each speed; the sweep dataset, verdict table, figures.
 
     Parameters
@@ -69,6 +69,8 @@ def main(full: bool = False, outdir=None, speeds=None) -> xr.Dataset:
         The default case by PEM instead of the small default.
     outdir : path-like, optional
         Output folder (default ``docs/results/speed_sweep``).
+    overrides : dict or list of str, optional
+        Case keys applied last (dotted keys, or ``KEY=VALUE`` strings as ``--set``).
     speeds : sequence of float, optional
         Train speeds [km h-1] (default 200, 300; full 200, 225, …, 350).
 
@@ -80,7 +82,7 @@ def main(full: bool = False, outdir=None, speeds=None) -> xr.Dataset:
         (speed_kmh) [s].
     """
     speeds = list(speeds or (np.arange(200.0, 351.0, 25.0) if full else (200.0, 300.0)))
-    base = _study.load(full, SMALL, _study.PAPER_PEM)
+    base = _study.load(full, SMALL, _study.PAPER_PEM, overrides)
     out = _study.folder("speed_sweep", outdir)
     cache = _study.CACHE
     runs = [_study.run(base.replace({"analysis.speed_kmh": float(v)}), cache)
@@ -155,4 +157,4 @@ def _readme(out, ds, verdict_rows, speeds, full, warns):
 
 if __name__ == "__main__":
     args = _study.parser(__doc__).parse_args()
-    main(full=args.full, outdir=args.outdir)
+    main(full=args.full, outdir=args.outdir, overrides=args.overrides)

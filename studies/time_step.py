@@ -57,7 +57,7 @@ def observed_order(y_h, y_h2, y_h4) -> float:
     return float(np.log2(a / b)) if a > 0 and b > 0 else math.nan
 
 
-def main(full: bool = False, outdir=None, dts=None) -> xr.Dataset:
+def main(full: bool = False, outdir=None, overrides=None, dts=None) -> xr.Dataset:
     """Run the case at each Δt; errors against the finest, the observed order.
 
     Parameters
@@ -66,6 +66,8 @@ def main(full: bool = False, outdir=None, dts=None) -> xr.Dataset:
         The default case by PEM instead of the small default.
     outdir : path-like, optional
         Output folder (default ``docs/results/time_step``).
+    overrides : dict or list of str, optional
+        Case keys applied last (dotted keys, or ``KEY=VALUE`` strings as ``--set``).
     dts : sequence of float, optional
         Time steps [s], each dividing the largest (default 1, 0.5, 0.25 ms; full 2, 1,
         0.5, 0.25 ms).
@@ -81,11 +83,13 @@ def main(full: bool = False, outdir=None, dts=None) -> xr.Dataset:
                  reverse=True)
     if len(dts) < 3:
         raise ValueError(f"dts = {dts}: at least three time steps for the observed order")
-    base = _study.load(full, SMALL, _study.PAPER_PEM)
+    base = _study.load(full, SMALL, _study.PAPER_PEM, overrides)
     out = _study.folder("time_step", outdir)
     cache = _study.CACHE
     runs = [_study.run(base.replace({"analysis.dt": float(h)}), cache) for h in dts]
-    t = runs[0].result.time.values
+    t_end = min(float(r.result.time[-1]) for r in runs)      # a duration that is not a
+    t = runs[0].result.time.values                            # multiple of every step
+    t = t[t <= t_end + 1e-9]
     stats = [("mean", "")] + ([("std", "_std")] if "wheel_force_z_std" in runs[0].result
                               else [])
     names = [r for r in STANDARD_RESPONSES if r in runs[-1].result]
@@ -183,4 +187,4 @@ def _readme(out, ds, full, warns):
 
 if __name__ == "__main__":
     args = _study.parser(__doc__).parse_args()
-    main(full=args.full, outdir=args.outdir)
+    main(full=args.full, outdir=args.outdir, overrides=args.overrides)

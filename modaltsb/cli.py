@@ -10,6 +10,10 @@ Verbs (``modaltsb VERB --help`` shows each with an example)::
     modaltsb report OUT.nc [--format text|markdown|csv|html] [-o PATH] [--force]
     modaltsb plot OUT.nc [--response NAME ...] [-o DIR] [--compare OTHER.nc]
     modaltsb export OUT.nc --format csv|xlsx [-o PATH] [--time] [--force]
+    modaltsb convergence CASE (--cutoff LIST | --modes LIST) [--reference none|finest]
+                         [-o OUT.nc]
+    modaltsb sweep CASE --param KEY=SPEC [--param ...] [--workers N | --scheduler ADDRESS]
+                   [-o OUT.nc] [--resume DIR]
 
 ``CASE`` is a TOML case file merged over the embedded default case (omit it for the
 default case); ``--set`` applies dotted overrides whose values are parsed as TOML.
@@ -175,6 +179,11 @@ def _parser() -> argparse.ArgumentParser:
                     help="file to write (default: OUT.csv or OUT.xlsx)")
     ex.add_argument("--time", action="store_true", help="also export the time histories")
     ex.add_argument("--force", action="store_true", help="overwrite existing files")
+
+    from modaltsb import convergence
+    from modaltsb.sweep import command as sweep_command
+    convergence.add_parser(sub)                  # modaltsb convergence (docs/convergence.md)
+    sweep_command.add_parser(sub)                # modaltsb sweep (docs/sweep.md)
     return p
 
 
@@ -548,8 +557,19 @@ def _export(args) -> int:
     return 0
 
 
+def _convergence(args) -> int:
+    from modaltsb import convergence
+    return convergence.main(args)
+
+
+def _sweep(args) -> int:
+    from modaltsb.sweep import command as sweep_command
+    return sweep_command.main(args)
+
+
 _VERBS = {"run": _run, "describe": _describe, "modes": _modes, "init": _init,
-          "report": _report, "plot": _plot, "export": _export}
+          "report": _report, "plot": _plot, "export": _export,
+          "convergence": _convergence, "sweep": _sweep}
 
 
 # --------------------------------------------------------------------------- init

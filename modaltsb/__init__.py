@@ -8,8 +8,10 @@ The pipeline, one subpackage per stage: ``case`` (TOML â†’ frozen dataclasses) â
 __version__ = "0.1.0"
 
 from modaltsb.case import Case, load_case  # noqa: E402
+from modaltsb.convergence import convergence  # noqa: E402
 from modaltsb.modes import modes  # noqa: E402
 from modaltsb.results import open_result  # noqa: E402
 from modaltsb.run import critical_speed, run  # noqa: E402
 
-__all__ = ["__version__", "Case", "load_case", "modes", "run", "critical_speed", "open_result"]
+__all__ = ["__version__", "Case", "load_case", "modes", "run", "critical_speed", "open_result",
+           "convergence"]

@@ -180,10 +180,10 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument("--time", action="store_true", help="also export the time histories")
     ex.add_argument("--force", action="store_true", help="overwrite existing files")
 
-    from modaltsb import convergence
-    from modaltsb.sweep import command as sweep_command
-    convergence.add_parser(sub)                  # modaltsb convergence (docs/convergence.md)
-    sweep_command.add_parser(sub)                # modaltsb sweep (docs/sweep.md)
+    from modaltsb.convergence import add_parser as add_convergence
+    from modaltsb.sweep.command import add_parser as add_sweep
+    add_convergence(sub)                         # modaltsb convergence (docs/convergence.md)
+    add_sweep(sub)                               # modaltsb sweep (docs/sweep.md)
     return p
 
 
@@ -558,13 +558,13 @@ def _export(args) -> int:
 
 
 def _convergence(args) -> int:
-    from modaltsb import convergence
-    return convergence.main(args)
+    from modaltsb.convergence import main as convergence_main
+    return convergence_main(args)
 
 
 def _sweep(args) -> int:
-    from modaltsb.sweep import command as sweep_command
-    return sweep_command.main(args)
+    from modaltsb.sweep.command import main as sweep_main
+    return sweep_main(args)
 
 
 _VERBS = {"run": _run, "describe": _describe, "modes": _modes, "init": _init,

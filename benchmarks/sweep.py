@@ -44,7 +44,7 @@ import numpy as np
 import modaltsb
 from modaltsb.run import check_case
 from modaltsb.sweep import parse_spec, sweep
-from modaltsb.sweep.engine import local_cluster_options
+from modaltsb.sweep.engine import local_cluster
 
 #: HSLM trains over the nine spans: no track, rigid supports, EN 1991-2 damping, system
 #: modes to 500 Hz.
@@ -72,11 +72,10 @@ def _worker_cpu() -> float:
 @contextlib.contextmanager
 def _cluster(workers: int):
     """The sweep's own LocalCluster, started here so that its start is timed apart."""
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     t0 = time.perf_counter()
-    with LocalCluster(**local_cluster_options(workers)) as cluster, \
-            Client(cluster, set_as_default=False) as client:
+    with local_cluster(workers) as cluster, Client(cluster, set_as_default=False) as client:
         client.start_s = time.perf_counter() - t0
         yield client
 

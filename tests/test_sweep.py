@@ -28,7 +28,7 @@ from modaltsb.errors import CaseError, CaseKeyError, ModelError
 from modaltsb.results import OutputPathError, open_result
 from modaltsb.sweep import point_case, sweep
 from modaltsb.sweep.command import add_parser, main
-from modaltsb.sweep.engine import local_cluster_options
+from modaltsb.sweep.engine import local_cluster
 from modaltsb.sweep.spec import dim_names, make_spec, parse_spec
 from modaltsb.sweep.store import write_sweep
 from modaltsb.sweep.summary import summarize
@@ -84,9 +84,8 @@ def _stop(procs) -> None:
 
 @pytest.fixture(scope="module")
 def client():
-    """A LocalCluster of 2 worker processes, 1 thread each, on 127.0.0.1."""
-    with distributed.LocalCluster(**local_cluster_options(2)) as cluster, \
-            distributed.Client(cluster, set_as_default=False) as c:
+    """The sweep's LocalCluster of 2 worker processes, 1 thread each, on 127.0.0.1."""
+    with local_cluster(2) as cluster, distributed.Client(cluster, set_as_default=False) as c:
         yield c
 
 
@@ -178,6 +177,11 @@ def test_dim_names_units_and_unknown_keys():
         make_spec(case, {"analysis.sped_kmh": [200]})
     with pytest.raises(CaseError, match="at least one"):
         make_spec(case, {})
+    for bad, why in [({"client": "tcp://127.0.0.1:9", "workers": 2}, "not both"),
+                     ({"workers": 0}, "at least 1"), ({"keep": ["psd"]}, "keep"),
+                     ({"errors": "ignore"}, "errors")]:
+        with pytest.raises(CaseError, match=why):               # before any work
+            sweep(case, {"analysis.speed_kmh": [200.0]}, **bad)
 
 
 def test_point_case_runs_random_points_single_process():
@@ -323,6 +327,7 @@ def test_killed_sweep_resumes_with_only_the_missing_points(client, tmp_path):
     assert ds.attrs["sweep_points_reused"] == done
     assert ds.attrs["sweep_points_run"] == 12 - done
     assert len(list(folder.glob("point-*.nc"))) == 12
+    print(f"killed with {done} of 12 point files; the rerun ran {12 - done} and reused {done}")
     xr.testing.assert_equal(ds.drop_vars("wall_time"), whole.drop_vars("wall_time"))
 
 

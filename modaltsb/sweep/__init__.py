@@ -17,6 +17,7 @@ import sys
 import tempfile
 import warnings
 from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
@@ -29,7 +30,14 @@ from modaltsb.errors import CaseError
 from modaltsb.results import global_attrs
 from modaltsb.sweep.combine import combine
 from modaltsb.sweep.command import add_parser, main
-from modaltsb.sweep.engine import Progress, Task, compute, open_client, worker_count
+from modaltsb.sweep.engine import (
+    Progress,
+    Task,
+    check_options,
+    compute,
+    open_client,
+    worker_count,
+)
 from modaltsb.sweep.point import PointResult, error_text, structure_key
 from modaltsb.sweep.spec import SweepSpec, make_spec, parse_spec
 from modaltsb.sweep.store import (
@@ -155,8 +163,9 @@ def sweep(case: Case, params: Mapping[str, Any], client=None, folder=None, *,
     Raises
     ------
     CaseError
-        Before any work: an unknown key, bad SPEC, bad option, a folder that cannot hold
-        the files, a scheduler that does not answer, Dask distributed not installed.
+        Before any work: an unknown key, bad SPEC, bad option (``workers`` with a client,
+        ``workers < 1``), a folder that cannot hold the files; before the points: a
+        scheduler that does not answer, Dask distributed not installed.
         With ``errors = "raise"``: a point's bad value.
     Exception
         With ``errors = "raise"``: the failed point's error (ModelError, SolverError, …).
@@ -167,27 +176,43 @@ def sweep(case: Case, params: Mapping[str, Any], client=None, folder=None, *,
         raise CaseError(f"keep = {bad[0]!r}: allowed: {', '.join(KEEP)}")
     if errors not in ERRORS:
         raise CaseError(f"errors = {errors!r}: allowed: {', '.join(ERRORS)}")
+    check_options(client, workers)
     keep_time = "time" in keep
     spec = make_spec(case, params)
     if cache is not None:
         check_cache_folder(cache)
-    talk = progress is not False
     with _sweep_folder(folder) as root:
         write_manifest(root, case, spec.to_json(), keep_time)
         cache_folder = str(Path(cache).expanduser() if cache is not None
                            else root / CACHE_FOLDER)
-        results, paths, tasks = _plan(case, spec, root, keep_time, errors, retry_failed)
-        reused = sum(1 for p in paths if p is not None) - len(tasks)
+        plan = _plan(case, spec, root, keep_time, errors, retry_failed)
         stored, n_workers = 0, 0
-        if tasks:
-            stored, n_workers = _run(client, workers, tasks, spec, paths, results,
-                                     cache_folder, keep_time, errors, progress, talk,
-                                     reused, root)
-        final = [results[k] if p is None or results[k] is not None else _read(p)
-                 for k, p in enumerate(paths)]
+        if plan.tasks:
+            stored, n_workers = _run(plan, spec, client, workers, cache_folder, keep_time,
+                                     errors, progress)
+        final = [r if p is None or r is not None else _read(p)
+                 for r, p in zip(plan.results, plan.paths)]
         ds = combine(spec, final)
-    _attrs(ds, case, spec, final, len(tasks), reused, stored, n_workers)
+    _attrs(ds, case, spec, final, len(plan.tasks), plan.reused, stored, n_workers)
     return ds
+
+
+@dataclass
+class _Plan:
+    """The points of a sweep: their files, which to run, and those already known.
+
+    ``results[k]`` is set for a point known without a file (a value the case refuses, or
+    lost on the cluster); ``paths[k]`` is the file of every point with a valid case."""
+
+    root: Path
+    results: list
+    paths: list
+    tasks: list
+
+    @property
+    def reused(self) -> int:
+        """Points found in the folder."""
+        return sum(1 for p in self.paths if p is not None) - len(self.tasks)
 
 
 def _read(path: Path) -> PointResult:
@@ -199,52 +224,54 @@ def _read(path: Path) -> PointResult:
 
 
 def _plan(case, spec: SweepSpec, root: Path, keep_time: bool, errors: str,
-          retry_failed: bool):
+          retry_failed: bool) -> _Plan:
     """Point cases, files, and the points to run (the others are in the folder)."""
-    results: list[PointResult | None] = [None] * spec.size
-    paths: list[Path | None] = [None] * spec.size
-    tasks = []
+    plan = _Plan(root, [None] * spec.size, [None] * spec.size, [])
     for flat, index in enumerate(spec.indices()):
         try:
             pc = point_case(case, spec.overrides(index))
         except CaseError as exc:
             if errors == "raise":
                 raise
-            results[flat] = PointResult("failed", error=error_text(exc), exception=exc)
+            plan.results[flat] = PointResult("failed", error=error_text(exc), exception=exc)
             continue
-        paths[flat] = point_path(root, point_id(pc, keep_time))
-        status = point_status(paths[flat])
+        path = plan.paths[flat] = point_path(root, point_id(pc, keep_time))
+        status = point_status(path)
         if status == "ok" or (status == "failed" and not retry_failed):
             continue
-        tasks.append(Task(flat, pc, structure_key(pc)))
-    return results, paths, tasks
+        plan.tasks.append(Task(flat, pc, structure_key(pc)))
+    return plan
 
 
-def _run(client, workers, tasks, spec, paths, results, cache_folder, keep_time, errors,
-         progress, talk, reused, root) -> tuple[int, int]:
-    """The points to run on the cluster; their files written as they arrive."""
+def _run(plan: _Plan, spec: SweepSpec, client, workers, cache_folder: str, keep_time: bool,
+         errors: str, progress: bool | None) -> tuple[int, int]:
+    """Run the plan's points on the cluster, writing each file as its result arrives.
+
+    Returns (reduction cache entries computed, workers)."""
     seen: Counter = Counter()
     with open_client(client, workers) as c:
         n_workers = worker_count(c)
-        _say(talk, f"{spec.size} points, {len(tasks)} to run ({reused} found in "
-                   f"{str(root)!r}), {n_workers} workers; dashboard {c.dashboard_link}")
-        bar = Progress(spec.size, spec.size - len(tasks),
+        _say(progress is not False,
+             f"{spec.size} points, {len(plan.tasks)} to run ({plan.reused} found in "
+             f"{str(plan.root)!r}), {n_workers} workers; dashboard {c.dashboard_link}")
+        bar = Progress(spec.size, spec.size - len(plan.tasks),
                        sys.stderr.isatty() if progress is None else bool(progress))
 
         def on_result(task: Task, result: PointResult) -> None:
             if result.lost:
-                results[task.flat] = result
+                plan.results[task.flat] = result
             else:
-                write_point(paths[task.flat], task.case, result)
+                write_point(plan.paths[task.flat], task.case, result)
             seen.update(result.warnings)
             bar.update(result.status != "ok")
 
         try:
-            stored = compute(c, tasks, cache_folder, keep_time, errors, on_result)
+            stored = compute(c, plan.tasks, cache_folder, keep_time, errors, on_result)
         finally:
             bar.close()
     for (category, message), n in seen.items():
-        warnings.warn(f"{message} ({n} of {len(tasks)} points run)", category, stacklevel=3)
+        warnings.warn(f"{message} ({n} of {len(plan.tasks)} points run)", category,
+                      stacklevel=3)
     return stored, n_workers
 
 

@@ -39,8 +39,8 @@ from modaltsb.sweep.point import (
 )
 from modaltsb.threads import machine_cores
 
-__all__ = ["Task", "open_client", "local_cluster_options", "compute", "Progress",
-           "worker_count"]
+__all__ = ["Task", "open_client", "check_options", "local_cluster", "LOCAL_CLUSTER_CONFIG",
+           "compute", "Progress", "worker_count"]
 
 
 @dataclass(frozen=True)
@@ -96,16 +96,14 @@ def open_client(client=None, workers: int | None = None):
         answer (naming it).
     """
     distributed = _distributed()
-    if client is not None and workers is not None:
-        raise CaseError("give either workers (a local cluster) or a client/scheduler "
-                        "address, not both")
+    check_options(client, workers)
     if client is not None and not isinstance(client, str):
         yield client
         return
     if isinstance(client, str):
         try:                                  # timeout: distributed.comm.timeouts.connect
             c = distributed.Client(client, set_as_default=False)
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:
             raise CaseError(f"cannot connect to the Dask scheduler at {client!r} "
                             f"({error_text(exc)}): start it with dask scheduler, or check "
                             "the address") from None
@@ -113,31 +111,67 @@ def open_client(client=None, workers: int | None = None):
             yield c
         return
     n = machine_cores() if workers is None else int(workers)
-    if n < 1:
-        raise CaseError(f"workers = {workers}: a local cluster needs at least 1 worker")
-    with distributed.LocalCluster(**local_cluster_options(n)) as cluster, \
-            distributed.Client(cluster, set_as_default=False) as c:
+    with local_cluster(n) as cluster, distributed.Client(cluster, set_as_default=False) as c:
         yield c
 
 
-def local_cluster_options(workers: int) -> dict:
-    """Keyword arguments of the sweep's ``distributed.LocalCluster``.
+def check_options(client=None, workers: int | None = None) -> None:
+    """Refuse contradictory cluster options, before any work.
+
+    Parameters
+    ----------
+    client : distributed.Client or str, optional
+        As for :func:`open_client`.
+    workers : int, optional
+        As for :func:`open_client`.
+
+    Raises
+    ------
+    CaseError
+        ``workers`` together with a client or address, or ``workers < 1``.
+    """
+    if client is not None and workers is not None:
+        raise CaseError("give either workers (a local cluster) or a client/scheduler "
+                        "address, not both")
+    if workers is not None and int(workers) < 1:
+        raise CaseError(f"workers = {workers}: a local cluster needs at least 1 worker")
+
+
+#: Dask configuration of the sweep's local cluster: the nanny's default
+#: ``MALLOC_TRIM_THRESHOLD_=65536`` in the workers' environment turns off glibc's adaptive
+#: mmap threshold, so every large numpy temporary is mapped and zeroed afresh: the time
+#: loops ran 1.7x slower with it (HSLM points: 2.42 s CPU against 1.39 s, measured).
+LOCAL_CLUSTER_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
+
+
+@contextlib.contextmanager
+def local_cluster(workers: int):
+    """The sweep's ``distributed.LocalCluster``.
+
+    ``workers`` processes with one thread each on 127.0.0.1, the dashboard on a free port
+    of 127.0.0.1, no per-worker memory limit (a point needs the memory of its run,
+    ``modaltsb describe``; Dask's default would restart a worker past 1/workers of the
+    machine's memory), and :data:`LOCAL_CLUSTER_CONFIG`.
 
     Parameters
     ----------
     workers : int
         Worker processes [1].
 
-    Returns
-    -------
-    dict
-        ``workers`` processes with one thread each on 127.0.0.1, the dashboard on a free
-        port of 127.0.0.1, and no per-worker memory limit (a point needs the memory of its
-        run, ``modaltsb describe``; Dask's default would restart a worker past 1/workers of
-        the machine's memory).
+    Yields
+    ------
+    distributed.LocalCluster
+        The running cluster (closed on exit).
     """
-    return dict(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                dashboard_address="127.0.0.1:0", memory_limit=0)
+    import dask
+
+    distributed = _distributed()
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+        cluster = distributed.LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+            dashboard_address="127.0.0.1:0", memory_limit=0)
+    with cluster:
+        yield cluster
 
 
 def worker_count(client) -> int:

@@ -92,6 +92,12 @@ def test_load_forces_equal_transposed_contact_rows():
     for k, t in enumerate(times):
         rows = m.reader.at(m.positions(t))
         np.testing.assert_allclose(F[k], rows.B.T @ m.f_r, rtol=1e-13, atol=1e-6)
+    # the loaded coordinates carry every nonzero, and a restriction to them is a selection
+    cols = m.reader.load_columns()
+    off = np.setdiff1d(np.arange(F.shape[1]), cols)
+    assert np.all(F[:, off] == 0.0) and np.any(F[:, cols] != 0.0)
+    np.testing.assert_array_equal(m.reader.load_forces(m.x0, m.speed, times, m.f_r, cols),
+                                  F[:, cols])
 
 
 def test_vehicles_do_not_take_the_moving_load_path():

@@ -343,7 +343,7 @@ class ContactReader:
         return self._direct
 
     def load_forces(self, x0: np.ndarray, speed: float, times: np.ndarray,
-                    f: np.ndarray) -> np.ndarray:
+                    f: np.ndarray, columns: np.ndarray | None = None) -> np.ndarray:
         """Generalised forces Σ_k f_k B_k(x_k(t))ᵀ of inputs moving at one speed.
 
         Inputs on the same member, along the same direction and at the same position
@@ -361,10 +361,12 @@ class ContactReader:
             Instants [s].
         f : ndarray (n_r,)
             Force of each input along its row's direction [N].
+        columns : ndarray of int, optional
+            Return only these coordinates (e.g. :meth:`load_columns`), in this order.
 
         Returns
         -------
-        ndarray (n_t, n_q)
+        ndarray (n_t, n_q) or (n_t, len(columns))
             Row t: B(x(t))ᵀ f on the structure's coordinates (unreduced components only).
         """
         if not self._direct:
@@ -372,6 +374,11 @@ class ContactReader:
         times = np.asarray(times, dtype=float)
         n_t = len(times)
         n_q = self.structure.n_dofs
+        remap = None
+        if columns is not None:
+            remap = np.full(n_q, len(columns))                 # others: a dropped bin
+            remap[np.asarray(columns)] = np.arange(len(columns))
+            n_q = len(columns) + 1
         f = np.asarray(f, dtype=float)
         at, w = [], []
         for sel, col, val, arm, lateral, tab in self._load_groups():
@@ -388,9 +395,17 @@ class ContactReader:
             coef[..., :4] *= (f_bend * inside)[..., None]
             coef[..., 4:] *= (f_twist * inside)[..., None]
             w.append((coef * val[e]).reshape(-1))
-            at.append((col[e] + (np.arange(n_t) * n_q)[:, None, None]).reshape(-1))
-        return np.bincount(np.concatenate(at), np.concatenate(w),
-                           minlength=n_t * n_q).reshape(n_t, n_q)
+            c = col[e] if remap is None else remap[col[e]]
+            at.append((c + (np.arange(n_t) * n_q)[:, None, None]).reshape(-1))
+        F = np.bincount(np.concatenate(at), np.concatenate(w),
+                        minlength=n_t * n_q).reshape(n_t, n_q)
+        return F if remap is None else F[:, :-1]
+
+    def load_columns(self) -> np.ndarray:
+        """The coordinates :meth:`load_forces` can load (sorted): the six element DOFs of
+        every input's row over its member."""
+        cols = [np.unique(col[val != 0]) for _, col, val, *_ in self._load_groups()]
+        return np.unique(np.concatenate(cols)) if cols else np.zeros(0, dtype=int)
 
     def _load_groups(self) -> list:
         """Inputs grouped by member and row, with the coordinates and values of the six

@@ -101,11 +101,14 @@ class _Forces:
 
     def __init__(self, model: CoupledModel):
         self.model = model
-        self.Phi = None if model.modal is None else np.asarray(model.modal.Phi)
+        self.Phi = self.cols = None
+        if model.modal is not None:          # the loaded rows of Φ only
+            self.cols = model.reader.load_columns()
+            self.Phi = np.ascontiguousarray(np.asarray(model.modal.Phi)[self.cols])
 
     def __call__(self, times: np.ndarray) -> np.ndarray:
         m = self.model
-        F = m.reader.load_forces(m.x0, m.speed, times, m.f_r)      # (n_t, n_q)
+        F = m.reader.load_forces(m.x0, m.speed, times, m.f_r, self.cols)
         return F if self.Phi is None else F @ self.Phi
 
 

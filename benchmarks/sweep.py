@@ -2,6 +2,7 @@
 
     python benchmarks/sweep.py [--only hslm pem] [--workers N ...] [--trains N]
                                [--speed-step KMH] [--pem-steps N] [--pem-speeds A,B]
+                               [--pem-set KEY=VALUE ...]
 
 ``hslm``: HSLM-A1 … A10 × 150–420 km/h every 5 km/h (550 points), deterministic, over the
 nine 32.5 m spans without track on rigid supports (the moving-load path), the EN 1991-2
@@ -42,6 +43,7 @@ import warnings
 import numpy as np
 
 import modaltsb
+from modaltsb.case import parse_override
 from modaltsb.run import check_case
 from modaltsb.sweep import parse_spec, sweep
 from modaltsb.sweep.engine import local_cluster
@@ -129,9 +131,9 @@ def _schedule(times, workers: int) -> float:
     return max(free)
 
 
-def pem(workers_list, steps: int, measured: list[float]) -> None:
+def pem(workers_list, steps: int, measured: list[float], extra: list[str]) -> None:
     """Measure the shortened PEM speed sweep and extrapolate it to the whole crossings."""
-    base = modaltsb.load_case(overrides=PEM)
+    base = modaltsb.load_case(overrides=PEM).replace(dict(map(parse_override, extra)))
     speeds = parse_spec(PEM_SPEEDS)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -179,11 +181,15 @@ def main() -> None:
     ap.add_argument("--speed-step", type=float, default=5.0, help="HSLM speed step (5 km/h)")
     ap.add_argument("--pem-steps", type=int, default=10, help="steps of the short PEM runs")
     ap.add_argument("--pem-speeds", default="200,350", help="speeds of the short PEM runs")
+    ap.add_argument("--pem-set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a key of the PEM case, e.g. the paper's system modes: "
+                         "reduction.system_modes=truncated (repeatable)")
     a = ap.parse_args()
     if "hslm" in a.only:
         hslm((a.workers or [2])[0], a.trains, a.speed_step)
     if "pem" in a.only:
-        pem(a.workers or [1, 2], a.pem_steps, [float(v) for v in a.pem_speeds.split(",")])
+        pem(a.workers or [1, 2], a.pem_steps, [float(v) for v in a.pem_speeds.split(",")],
+            a.pem_set)
 
 
 if __name__ == "__main__":

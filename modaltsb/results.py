@@ -285,7 +285,7 @@ def finalize(ds: xr.Dataset) -> xr.Dataset:
         t = ds["time"]
         t.attrs.setdefault("standard_name", "time")
         t.attrs.setdefault("axis", "T")
-        if t.size:
+        if t.ndim == 1 and t.size:          # a sweep keeps a time per point (2-D)
             dt = ds.attrs.get("dt")
             text = (f"{t.size} output times from {float(t[0]):g} to {float(t[-1]):g} s")
             if dt is not None:

@@ -219,18 +219,19 @@ def _integrate(model, gam, dt, n_steps, scheme, A_u, A_a, progress):
             v = vp + bv * a
             U[i], Acc[i] = u, a
         Yu[n0:n1], Ya[n0:n1] = _apply(A_u, U), _apply(A_a, Acc)
-        _checked(LoadHistory(t[:n1], Yu[:n1], Ya[:n1]))
+        _checked(LoadHistory(t[n0:n1], Yu[n0:n1], Ya[n0:n1]), first=n0)   # this chunk
         if progress is not None:
             progress(n1 - 1, n_steps)
     return LoadHistory(t, Yu, Ya)
 
 
-def _checked(h: LoadHistory) -> LoadHistory:
-    """``h``, or SolverError naming the first step where an output is not finite."""
+def _checked(h: LoadHistory, first: int = 0) -> LoadHistory:
+    """``h``, or SolverError naming the first step where an output is not finite (``h``
+    starts at step ``first``)."""
     ok = np.isfinite(h.u).all((1, 2)) & np.isfinite(h.a).all((1, 2))
     if not ok.all():
         n = int(np.flatnonzero(~ok)[0])
-        raise SolverError(f"the structure's response became non-finite at step {n} "
+        raise SolverError(f"the structure's response became non-finite at step {first + n} "
                           f"(t = {h.t[n]:.6g} s) under the moving loads")
     return h
 

@@ -117,6 +117,7 @@ def test_dropping_passed_rail_dofs_changes_nothing(monkeypatch):
         dropped.append(n - self.n)
 
     monkeypatch.setattr(modal._StaticCompliance, "forget", counting)
+    monkeypatch.setattr(modal._StaticCompliance, "compact_fraction", 0.0)  # every call
     _, kept = _rail_records({"reduction.system_residual": "static"})
     assert sum(dropped) > 0                       # the run did drop passed DOFs
     monkeypatch.setattr(modal._StaticCompliance, "forget", lambda self, x_min: None)

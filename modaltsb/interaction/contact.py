@@ -40,30 +40,52 @@ _ROW = {"Z": 2, "Y": 1}
 class ContactRows:
     """Contact rows at one instant.
 
-    Every row is stored with a fixed number k of entries (padded with zero values on column
-    0), so that the three sparse matrices share one index array and are built without any
-    conversion; a row with a duplicate column sums its entries.
+    Every row is stored with a fixed number k of entries (``cols``, ``vals``; padded with
+    zero values on column 0), so that the rows are applied to a state by one gather and
+    one small contraction (:meth:`read`) and their transpose by one ``bincount``
+    (:meth:`spread`), with no sparse matrix built per step; a row with a duplicate column
+    sums its entries.  The sparse matrices (``Bh``, ``B``, ``B01``, …) are built only when
+    asked for.  Rows through a dense basis (system modes) are given as ``dense`` instead.
 
     Attributes
     ----------
-    Bh : scipy.sparse.csr_matrix, shape (3 n_r, n_q)
-        [B; B'; B''] on the structural coordinates: rows of r_e, dr_e/dx, d²r_e/dx².
     keys : ndarray of int, shape (n_r, 12)
         Global key of each element DOF touched by each input (-1: none).
     coef : ndarray, shape (3, n_r, 12)
         Coefficients of the physical DOF rows for derivative 0, 1, 2.
     x : ndarray, shape (n_r,)
         Positions of the inputs [m].
+    cols : ndarray of int, shape (n_r, k), or None
+        Structural coordinate of each entry of each input's row.
+    vals : ndarray, shape (3, n_r, k), or None
+        Its value in the rows of r_e, dr_e/dx, d²r_e/dx².
+    n_q : int
+        Number of structural coordinates.
+    dense : ndarray (3 n_r, n_q), optional
+        [B; B'; B''] as a dense array (instead of ``cols`` and ``vals``).
     """
 
-    Bh: sp.csr_matrix
     keys: np.ndarray
     coef: np.ndarray
     x: np.ndarray
+    cols: np.ndarray | None
+    vals: np.ndarray | None
+    n_q: int
+    dense: np.ndarray | None = None
 
     @property
     def n_r(self) -> int:
         return self.keys.shape[0]
+
+    @cached_property
+    def Bh(self):
+        """[B; B'; B''] on the structural coordinates, shape (3 n_r, n_q): rows of r_e,
+        dr_e/dx, d²r_e/dx² (CSR)."""
+        if self.dense is not None:
+            return sp.csr_matrix(self.dense)
+        n_r, k = self.cols.shape
+        return sp.csr_matrix((self.vals.reshape(-1), np.tile(self.cols, (3, 1)).reshape(-1),
+                              np.arange(0, 3 * n_r * k + 1, k)), shape=(3 * n_r, self.n_q))
 
     @cached_property
     def B(self) -> sp.csr_matrix:
@@ -92,6 +114,58 @@ class ContactRows:
         return sp.csr_matrix((A.data[lo:hi], A.indices[lo:hi],
                               A.indptr[dv * n:(dv + n_blocks) * n + 1] - lo),
                              shape=(n * n_blocks, A.shape[1]))
+
+    def read(self, u: np.ndarray, first: int = 0, count: int = 3) -> np.ndarray:
+        """The rows of derivatives ``first`` … ``first + count − 1`` applied to u.
+
+        Parameters
+        ----------
+        u : ndarray (n_q,) or (n_q, n_col)
+            Structural state (real or complex).
+        first, count : int
+            First derivative (0, 1, 2) and number of derivative blocks.
+
+        Returns
+        -------
+        ndarray (count n_r,) or (count n_r, n_col)
+            e.g. [B u; B' u; B'' u] for first = 0, count = 3.
+        """
+        n = self.n_r
+        if self.dense is not None:
+            return self.dense[first * n:(first + count) * n] @ u
+        g = u[self.cols]                                      # (n_r, k[, n_col])
+        v = self.vals[first:first + count]
+        if u.ndim == 1:
+            return np.einsum("dik,ik->di", v, g).reshape(count * n)
+        if u.shape[1] == 1:
+            return np.einsum("dik,ik->di", v, g[..., 0]).reshape(count * n, 1)
+        out = np.matmul(v.transpose(1, 0, 2), g)              # (n_r, count, n_col)
+        return out.transpose(1, 0, 2).reshape(count * n, u.shape[1])
+
+    def spread(self, F: np.ndarray) -> np.ndarray:
+        """Bᵀ F: the generalised forces of input forces F.
+
+        Parameters
+        ----------
+        F : ndarray (n_r,) or (n_r, n_col)
+            Force at each input along its row [N] (real or complex).
+
+        Returns
+        -------
+        ndarray (n_q,) or (n_q, n_col)
+        """
+        if self.dense is not None:
+            return self.dense[:self.n_r].T @ F
+        if F.ndim == 2 and F.shape[1] > 4:
+            return self.B.T @ F
+        if np.iscomplexobj(F):
+            return self.spread(F.real) + 1j * self.spread(F.imag)
+        idx = self.cols.reshape(-1)
+        w = self.vals[0]
+        if F.ndim == 1:
+            return np.bincount(idx, (w * F[:, None]).reshape(-1), minlength=self.n_q)
+        return np.stack([np.bincount(idx, (w * F[:, j, None]).reshape(-1),
+                                     minlength=self.n_q) for j in range(F.shape[1])], 1)
 
 
 class ContactReader:
@@ -234,22 +308,21 @@ class ContactReader:
                              "lengthen approach.length_before/after or shorten "
                              "analysis.run_in/run_out/duration")
 
-    def _locate(self, x: np.ndarray, member_id: np.ndarray | None = None):
+    def _locate(self, x: np.ndarray):
         """Element (row of its member's table, -1: rigid ground), xi and length of each
-        input (or of points x on the members ``member_id``, same shape)."""
-        member_id = self._member_id if member_id is None else member_id
+        input at positions x (shape (..., n_r): the last axis runs over the inputs)."""
         elem = -np.ones(x.shape, dtype=int)
         xi = np.zeros(x.shape)
         L = np.ones(x.shape)
         for j, tab in enumerate(self._tables):
-            sel = np.flatnonzero(member_id == j)
-            xs = x[sel]
+            sel = np.flatnonzero(self._member_id == j)
+            xs = x[..., sel]
             e = np.clip(np.searchsorted(tab["x0"], xs, side="right") - 1, 0, len(tab["x0"]) - 1)
             inside = (xs >= tab["x0"][0] - 1e-9) & (xs <= tab["x_end"] + 1e-9)
             Le = tab["L"][e]
-            elem[sel] = np.where(inside, e, -1)
-            xi[sel] = np.clip((xs - tab["x0"][e]) / Le, 0.0, 1.0)
-            L[sel] = Le
+            elem[..., sel] = np.where(inside, e, -1)
+            xi[..., sel] = np.clip((xs - tab["x0"][e]) / Le, 0.0, 1.0)
+            L[..., sel] = Le
         return elem, xi, L
 
     def keys_between(self, x_lo: np.ndarray, x_hi: np.ndarray) -> np.ndarray:
@@ -306,36 +379,56 @@ class ContactReader:
 
     def at(self, x: np.ndarray) -> ContactRows:
         """Contact rows of all inputs at positions ``x`` [m] (shape (n_r,))."""
-        x = np.asarray(x, dtype=float)
-        elem, xi, L = self._locate(x)
-        n_r = self.n_r
+        return self.at_many(np.asarray(x, dtype=float)[None, :])[0]
+
+    def at_many(self, X: np.ndarray) -> list[ContactRows]:
+        """Contact rows at many instants at once (one vectorised evaluation).
+
+        Parameters
+        ----------
+        X : ndarray (n_t, n_r)
+            Positions of the inputs at each instant [m].
+
+        Returns
+        -------
+        list of ContactRows
+            One per row of X.
+        """
+        X = np.asarray(X, dtype=float)
+        n_t, n_r = X.shape
+        elem, xi, L = self._locate(X)
         on = elem >= 0
-        keys = -np.ones((n_r, 12), dtype=int)
-        dofs = -np.ones((n_r, 12), dtype=int)
-        part = -np.ones(n_r, dtype=int)
+        keys = -np.ones((n_t, n_r, 12), dtype=int)
+        dofs = -np.ones((n_t, n_r, 12), dtype=int)
+        part = -np.ones((n_t, n_r), dtype=int)
         for j, tab in enumerate(self._tables):
-            sel = on & (self._member_id == j)
+            sel = on & (self._member_id == j)[None, :]
             keys[sel] = tab["keys"][elem[sel]]
             dofs[sel] = tab["dofs"][elem[sel]]
             part[sel] = tab["part"][elem[sel]]
-        coef = np.zeros((3, n_r, 12))
+        keys[:, ~self._touch] = -1            # DOFs this input's row never reads
+        live = keys >= 0
+        coef = np.zeros((n_t, 3, n_r, 12))
+        idx = np.broadcast_to(self._dofs6, (n_t, n_r, 6))
         for d in range(3):
-            np.put_along_axis(coef[d], self._dofs6, beam3d.translation_coefficients(
-                xi, L, self._arm, self._lateral, d), axis=1)
-        keys[~self._touch] = -1               # DOFs this input's row never reads
-        coef *= keys >= 0
+            np.put_along_axis(coef[:, d], idx, beam3d.translation_coefficients(
+                xi, L, self._arm, self._lateral, d), axis=2)
+        coef *= live[:, None]
         if self._direct:
-            safe = np.where(keys >= 0, keys, 0)
+            safe = np.where(live, keys, 0)
             cols = self._key_col[safe]
-            vals = coef * np.where(cols >= 0, self._key_val[safe], 0.0)
+            vals = coef * np.where(cols >= 0, self._key_val[safe], 0.0)[:, None]
             cols = np.where(cols >= 0, cols, 0)
+            pairs = [(cols[i], vals[i]) for i in range(n_t)]
         else:
-            cols, vals = self._dense_rows(part, dofs, coef)
-        k = cols.shape[1]
-        Bh = sp.csr_matrix((vals.reshape(-1), np.tile(cols, (3, 1)).reshape(-1),
-                            np.arange(0, 3 * n_r * k + 1, k)),
-                           shape=(3 * n_r, self.structure.n_dofs))
-        return ContactRows(Bh, keys, coef, x)
+            pairs = [self._dense_rows(part[i], dofs[i], coef[i]) for i in range(n_t)]
+        n_q = self.structure.n_dofs
+        return [ContactRows(keys[i], coef[i], X[i], c, v, n_q)
+                for i, (c, v) in enumerate(pairs)]
+
+    def touched_positions(self) -> np.ndarray:
+        """Which of the 12 element DOF positions any input's row reads, shape (12,)."""
+        return np.any(self._touch, axis=0)
 
     @property
     def direct(self) -> bool:

@@ -43,6 +43,9 @@ class Compliance:
         Look-ahead of a batch of new DOFs [m].
     """
 
+    #: Compact the cache once this fraction of its slots is behind the train.
+    compact_fraction = 1.0 / 3.0
+
     def __init__(self, lu, reader: ContactReader, n_s: int, keep_columns: bool = True,
                  ahead: float = 4.0) -> None:
         self.lu, self.reader, self.n_s = lu, reader, n_s
@@ -91,51 +94,63 @@ class Compliance:
         self.keys = np.concatenate([self.keys, new])
         self.n = n
 
-    def coefficients(self, rows: ContactRows):
-        """(C, C_h, layout): B = C R and [B; B'; B''] = C_h R on the slots of ``layout``.
+    def coefficients(self, rows: ContactRows) -> np.ndarray:
+        """The contact coefficients by group on the layout of this step, (3, n_g, R, k).
 
         The inputs that read one element (the vertical and lateral input of a wheel) form
-        a group, fixed for the run; group g owns positions 12 g … 12 g + 11 of the layout,
-        the slots of its element's 12 DOFs (-1: absent).  The columns of C and C_h are
-        layout positions, and :meth:`_refresh` keeps D on the layout from step to step,
-        gathering only the rows of the groups whose element changed."""
-        self._add(rows.keys, rows.x)
+        a group, fixed for the run; group g owns positions k g … k g + k − 1 of the layout,
+        the slots of the k element DOFs that some input reads (10 of 12 on a rail: never
+        the axial ux; -1: absent), and its inputs are its ranks 0 … R − 1 (padded with
+        zero rows).  Entry [dv, g, r, j] is the coefficient of layout position k g + j in
+        the row of derivative dv of input r of group g, so that
+        B = C R and [B; B'; B''] = C_h R with C, C_h block-diagonal by group.
+        :meth:`_refresh` keeps D on the layout from step to step, gathering only the rows
+        of the groups whose element changed."""
         keys = rows.keys
-        n_r = keys.shape[0]
+        live = keys[keys >= 0]
+        if live.size and (self.slot_of[live] < 0).any():
+            self._add(keys, rows.x)
         if self._group is None:
             self._groups(rows)
-        n_g = len(self._layout) // _K
-        gk = -np.ones((n_g, _K), dtype=int)
-        np.maximum.at(gk, self._group, keys)                    # the element's keys
+        member = self._member                                   # (n_g, R), n_r: padding
+        used = self._used
+        kp = np.concatenate([keys[:, used], -np.ones((1, len(used)), dtype=int)])
+        gk = kp[member].max(axis=1)                             # the element's keys
         layout = np.where(gk >= 0, self.slot_of[np.maximum(gk, 0)], -1).reshape(-1)
         self._refresh(layout)
-        data = np.where(keys >= 0, rows.coef, 0.0)
-        C_h = sp.csr_matrix((data.reshape(-1), self._pos, self._ptr),
-                            shape=(3 * n_r, len(layout)))
-        C = sp.csr_matrix((data[0].reshape(-1), self._pos[:n_r * _K], self._ptr[:n_r + 1]),
-                          shape=(n_r, len(layout)))
-        return C, C_h, layout
+        data = np.where(keys >= 0, rows.coef, 0.0)[:, :, used]
+        data = np.concatenate([data, np.zeros((3, 1, len(used)))], axis=1)
+        return data[:, member]
 
     def _groups(self, rows: ContactRows) -> None:
         """Group the inputs that read one element (same member, same position: fixed for
-        the run) and lay out the columns of C and C_h."""
+        the run)."""
         ident = np.stack([self.reader._member_id.astype(float), rows.x], 1)
         _, group = np.unique(ident, axis=0, return_inverse=True)
         self._group = group.reshape(-1)
-        n_g = int(self._group.max()) + 1
-        self._layout = -2 * np.ones(_K * n_g, dtype=int)        # all groups to refresh
-        self._Dw = np.zeros((_K * n_g, _K * n_g))
         n_r = len(self._group)
-        pos = (_K * self._group)[:, None] + np.arange(_K)
-        self._pos = np.tile(pos, (3, 1)).reshape(-1)
-        self._ptr = np.arange(0, 3 * n_r * _K + 1, _K)
+        n_g = int(self._group.max()) + 1
+        order = np.argsort(self._group, kind="stable")
+        size = np.bincount(self._group, minlength=n_g)
+        start = np.concatenate([[0], np.cumsum(size)[:-1]])
+        rank = np.empty(n_r, dtype=int)
+        rank[order] = np.arange(n_r) - np.repeat(start, size)
+        self._rank = rank
+        self._member = np.full((n_g, int(size.max())), n_r)     # n_r: the zero padding row
+        self._member[self._group, rank] = np.arange(n_r)
+        # element DOF positions that some input reads (not the axial ux of a rail)
+        self._used = np.flatnonzero(self.reader.touched_positions())
+        k = len(self._used)
+        self._layout = -2 * np.ones(k * n_g, dtype=int)         # all groups to refresh
+        self._Dw = np.zeros((k * n_g, k * n_g))
 
     def _refresh(self, layout: np.ndarray) -> None:
         """Update D on the layout: the rows and columns of the groups whose slots changed."""
-        changed = np.any((layout != self._layout).reshape(-1, _K), axis=1)
+        k = len(self._used)
+        changed = np.any((layout != self._layout).reshape(-1, k), axis=1)
         if not changed.any():
             return
-        P = np.flatnonzero(np.repeat(changed, _K))
+        P = np.flatnonzero(np.repeat(changed, k))
         cap = self._D.shape[1]
         lay = np.maximum(layout, 0)
         rows = self._D.reshape(-1).take(lay[P][:, None] * cap + lay[None, :])
@@ -144,26 +159,39 @@ class Compliance:
         self._Dw[:, P] = rows.T                                 # D is symmetric
         self._layout = layout
 
-    def G(self, C, C_h) -> np.ndarray:
+    def G(self, cg: np.ndarray) -> np.ndarray:
         """[B; B'; B''] S⁻¹ Bᵀ = C_h D Cᵀ on the layout of the last :meth:`coefficients`
-        call, shape (3 n_r, n_r)."""
-        CD = np.asarray(C @ self._Dw)                          # (n_r, n_layout); D symmetric
-        return np.asarray(C_h @ CD.T)
+        call, shape (3 n_r, n_r); by group blocks (batched products of 12-wide blocks)."""
+        n_g, R, k = cg.shape[1:]
+        n_r = len(self._group)
+        D4 = self._Dw.reshape(n_g, k, k * n_g)
+        CD = np.matmul(cg[0], D4)                               # (n_g, R, n_L): rows C D
+        CDi = CD[self._group, self._rank].reshape(n_r, n_g, k)  # by input
+        Ch = cg.transpose(1, 0, 2, 3).reshape(n_g, 3 * R, k)    # rows (dv, r) of group g
+        out = np.matmul(Ch, CDi.transpose(1, 2, 0))             # (n_g, 3R, n_r)
+        out = out.reshape(n_g, 3, R, n_r)[self._group, :, self._rank]   # (n_r, 3, n_r)
+        return out.transpose(1, 0, 2).reshape(3 * n_r, n_r)
 
-    def apply(self, C, used, mu: np.ndarray) -> np.ndarray:
-        """S⁻¹ Bᵀ μ = Wᵀ (Cᵀ μ), shape (n_s, n_col)."""
-        c = np.asarray(C.T @ mu)                               # (n_layout, n_col)
-        W = self._Wt[np.maximum(used, 0)]         # absent DOFs carry zero coefficients
+    def apply(self, cg: np.ndarray, mu: np.ndarray) -> np.ndarray:
+        """S⁻¹ Bᵀ μ = Wᵀ (Cᵀ μ) on the layout of the last :meth:`coefficients` call, shape
+        (n_s, n_col)."""
+        mp = np.concatenate([mu, np.zeros((1,) + mu.shape[1:], mu.dtype)])
+        c = np.einsum("grk,grc->gkc", cg[0], mp[self._member]).reshape(-1, mu.shape[1])
+        W = self._Wt[np.maximum(self._layout, 0)]   # absent DOFs carry zero coefficients
         if np.iscomplexobj(c):
             return W.T @ c.real + 1j * (W.T @ c.imag)
         return W.T @ c
 
     def forget(self, x_min: float) -> None:
-        """Drop the slots of nodes behind x_min [m] (every wheel has passed them)."""
+        """Drop the slots of nodes behind x_min [m] (every wheel has passed them).
+
+        The cache is compacted only once the fraction :attr:`compact_fraction` of its
+        slots is behind x_min (a compaction copies the n × n block of D)."""
         if not self.n:
             return
         keep = self.reader.key_x[self.keys] >= x_min
-        if keep.all():
+        dead = len(keep) - int(np.count_nonzero(keep))
+        if dead == 0 or dead < self.compact_fraction * len(keep):
             return
         idx = np.flatnonzero(keep)
         m = len(idx)

@@ -71,11 +71,11 @@ def _rho_inputs(model, rows, u_s, v_s, a_s, r_irr, rd_irr, rdd_irr):
         z = np.zeros_like(r_irr)
         return r_irr, rd_irr, rdd_irr, z
     n = model.n_r
-    Pu = rows.Bh @ u_s                                      # B u, B' u, B'' u
-    Pv = rows.B01 @ v_s                                     # B v, B' v
+    Pu = rows.read(u_s)                                     # B u, B' u, B'' u
+    Pv = rows.read(v_s, 0, 2)                               # B v, B' v
     re_dot = Pv[:n]
     r, r_dot, r_ddot = total_inputs(model.speed, Pu[:n], Pu[n:2 * n], Pu[2 * n:], re_dot,
-                                    Pv[n:], rows.B @ a_s, (r_irr, rd_irr, rdd_irr))
+                                    Pv[n:], rows.read(a_s, 0, 1), (r_irr, rd_irr, rdd_irr))
     return r, r_dot, r_ddot, re_dot
 
 
@@ -88,11 +88,11 @@ def _residual(model, rows, gamma, irr, wu, wv, wa, u_s, v_s, a_s, u_v, v_v, a_v)
     v = model.speed
     if rows is not None:
         n_r = model.n_r
-        Pu = rows.Bh @ u_s                                  # B u, B' u, B'' u
-        Pv = rows.B01 @ v_s if wv else np.zeros((2 * n_r,) + u_s.shape[1:])
+        Pu = rows.read(u_s)                                 # B u, B' u, B'' u
+        Pv = rows.read(v_s, 0, 2) if wv else np.zeros((2 * n_r,) + u_s.shape[1:])
         ra = wv * 2 * v * Pv[n_r:] + wu * v * v * Pu[2 * n_r:]
         if wa:
-            ra = ra + wa * (rows.B @ a_s)
+            ra = ra + wa * rows.read(a_s, 0, 1)
         rv = wv * Pv[:n_r] + wu * v * Pu[n_r:2 * n_r]
         re = wv * Pv[:n_r]
         ru = wu * Pu[:n_r]
@@ -101,7 +101,7 @@ def _residual(model, rows, gamma, irr, wu, wv, wa, u_s, v_s, a_s, u_v, v_v, a_v)
     F_r, g_v = vehicle_terms(model, gamma, ra + rdd_irr, rv + rd_irr, re, ru + r_irr,
                               wa, wv, wu, a_v, v_v, u_v)
     if model.n_s:
-        g_s = rows.B.T @ F_r - weighted(wv, model.C_s, v_s) - weighted(wu, model.K_s, u_s)
+        g_s = rows.spread(F_r) - weighted(wv, model.C_s, v_s) - weighted(wu, model.K_s, u_s)
         if wa:
             g_s = g_s - wa * (model.M_s @ a_s)
     else:
@@ -119,22 +119,21 @@ def _eliminate(model, rows, comp: Compliance | None, S_s_lu, ops: SmallOps, g_s,
         return np.zeros((0, g_v.shape[1]), g_v.dtype), lu_solve(ops.Sv_lu, g_v)
     if ops.uncoupled:                # moving loads: a_s = S_s⁻¹ g_s, nothing to eliminate
         return S_s_lu.solve(g_s), np.zeros((0, g_s.shape[1]), g_s.dtype)
-    Bh = rows.Bh
     if comp is not None:
-        C, C_h, used = comp.coefficients(rows)
-        G = comp.G(C, C_h)                               # (3 n_r, n_r)
+        cg = comp.coefficients(rows)
+        G = comp.G(cg)                                   # (3 n_r, n_r)
     else:
         Z = S_s_lu.solve(_dense(rows.B.T))
-        G = np.asarray(Bh @ Z)
+        G = np.asarray(rows.read(Z))
     x0 = S_s_lu.solve(g_s)
-    p0 = Bh @ x0
+    p0 = rows.read(x0)
     mu, x_v = contact_solve(model, ops, G, p0, g_v)
     if comp is None:
         x_s = x0 - Z @ mu
     elif mu.shape[1] <= 4:       # a second solve is cheaper than Wᵀ Cᵀ μ for few columns
-        x_s = S_s_lu.solve(g_s - rows.B.T @ mu)
+        x_s = S_s_lu.solve(g_s - rows.spread(mu))
     else:
-        x_s = x0 - comp.apply(C, used, mu)
+        x_s = x0 - comp.apply(cg, mu)
     return x_s, x_v
 
 
@@ -223,10 +222,13 @@ def _integrate(model, excitation, dt, n_steps, scheme, record, record_every, pro
     # structure solves S_s⁻¹ Bᵀ directly (diagonal or small dense blocks)
     comp = (Compliance(S_lu, model.reader, n_s, keep_columns=n_col > 4)
             if n_s and model.modal is None else None)
+    steps = np.arange(1, n_steps + 1)
+    stream = model.contacts(steps * dt - af * dt)            # rows at t_{n+1-α_f}
+    kept = steps[steps % record_every == 0]
+    stream_n = model.contacts(kept * dt) if af else None     # and at t_{n+1} to record
     for n in range(1, n_steps + 1):
         t1 = n * dt
-        tw = t1 - af * dt
-        rows = model.contact(tw)
+        rows = next(stream)
         irr = step_irregularity(model, excitation, t1, dt, af)
         up_s, vp_s, uw_s, vw_s = predict(u_s, v_s, a_s, dt, scheme)
         up_v, vp_v, uw_v, vw_v = predict(u_v, v_v, a_v, dt, scheme)
@@ -242,7 +244,7 @@ def _integrate(model, excitation, dt, n_steps, scheme, record, record_every, pro
         if progress is not None:
             progress(n, n_steps)
         if n % record_every == 0:
-            rows_n = rows if af == 0 else model.contact(t1)
+            rows_n = rows if af == 0 else next(stream_n)
             irr_n = irr if af == 0 else irregularity(model, excitation, t1)
             _emit(model, record, t1, rows_n, gam, irr_n, u_s, v_s, a_s, u_v, v_v, a_v)
 

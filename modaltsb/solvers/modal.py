@@ -151,9 +151,8 @@ class _StaticCompliance(Compliance):
 
     def residual(self, rows: "_Rows") -> tuple[np.ndarray, np.ndarray]:
         """H = B R Bᵀ [m N-1] and H′ = B′ R Bᵀ [N-1] at the rows' positions, (n_r, n_r)."""
-        C, C_h, _ = self.coefficients(rows.rows)
-        n_r = C.shape[0]
-        G = self.G(C, C_h)                                   # [B; B'; B''] K⁻¹ Bᵀ
+        n_r = rows.rows.n_r
+        G = self.G(self.coefficients(rows.rows))              # [B; B'; B''] K⁻¹ Bᵀ
         H, H1 = G[:n_r], G[n_r:2 * n_r]
         BP = rows.B
         BL = BP * self.inv_lam

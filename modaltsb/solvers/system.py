@@ -100,11 +100,37 @@ class CoupledModel:
         structure is modal."""
         if self.reader is None:
             return None
-        rows = self.reader.at(self.positions(t))
+        return self._modal_rows(self.reader.at(self.positions(t)))
+
+    def contacts(self, times: np.ndarray, chunk: int = 256):
+        """The contact rows at each of ``times`` [s], evaluated in chunks of instants
+        (one vectorised call per chunk); yields None on rigid track.
+
+        Parameters
+        ----------
+        times : ndarray (n_t,)
+            Instants [s], in the order the stepper needs them.
+        chunk : int
+            Instants per vectorised evaluation.
+
+        Yields
+        ------
+        ContactRows or None
+        """
+        times = np.asarray(times, dtype=float)
+        for lo in range(0, len(times), chunk):
+            t = times[lo:lo + chunk]
+            if self.reader is None:
+                yield from (None for _ in t)
+                continue
+            for rows in self.reader.at_many(self.x0[None, :] + self.speed * t[:, None]):
+                yield self._modal_rows(rows)
+
+    def _modal_rows(self, rows: ContactRows) -> ContactRows:
         if self.modal is None:
             return rows
-        return ContactRows(sp.csr_matrix(np.asarray(rows.Bh @ self.modal.Phi)), rows.keys,
-                           rows.coef, rows.x)
+        return ContactRows(rows.keys, rows.coef, rows.x, None, None, self.modal.Phi.shape[1],
+                           dense=np.asarray(rows.Bh @ self.modal.Phi))
 
 
 @dataclass(frozen=True)
@@ -396,6 +422,55 @@ class SmallOps:
     #: No vehicle DOFs and no rail-side blocks (moving loads): the structure's
     #: acceleration needs no contact system, μ = 0.
     uncoupled: bool
+    #: Q by blocks of inputs that couple only among themselves (one block per car):
+    #: (rows (n_b, b_i), columns (n_b, b_j), values (n_b, b_i, b_j)), padded with the
+    #: index n_r (rows) and 3 n_r (columns) of a zero row; None when Q has one block.
+    blocks: tuple | None = None
+
+    def Q_times(self, X: np.ndarray) -> np.ndarray:
+        """Q X for X of shape (3 n_r, n_col), by the blocks of Q where it has them.
+
+        Parameters
+        ----------
+        X : ndarray (3 n_r, n_col)
+            Operand (real or complex).
+
+        Returns
+        -------
+        ndarray (n_r, n_col)
+        """
+        if self.blocks is None:
+            return self.Q @ X
+        rows, cols, vals = self.blocks
+        Xp = np.concatenate([X, np.zeros((1,) + X.shape[1:], X.dtype)])
+        out = np.empty((self.Q.shape[0] + 1,) + X.shape[1:], np.result_type(X, vals))
+        out[rows] = np.matmul(vals, Xp[cols])
+        return out[:-1]
+
+
+def _input_blocks(Q: np.ndarray) -> tuple | None:
+    """The blocks of inputs that Q (n_r × 3 n_r, column blocks B, B', B'') couples only
+    among themselves, for :meth:`SmallOps.Q_times`; None for a single block."""
+    from scipy.sparse.csgraph import connected_components
+    n = Q.shape[0]
+    if n < 2:
+        return None
+    nz = Q != 0
+    A = nz[:, :n] | nz[:, n:2 * n] | nz[:, 2 * n:]
+    n_b, label = connected_components(sp.csr_matrix(A | A.T), directed=False)
+    if n_b < 2:
+        return None
+    members = [np.flatnonzero(label == b) for b in range(n_b)]
+    w = max(len(m) for m in members)
+    rows = np.full((n_b, w), n)
+    cols = np.full((n_b, 3 * w), 3 * n)
+    for b, m in enumerate(members):
+        rows[b, :len(m)] = m
+        cols[b, :3 * len(m)] = np.concatenate([m, m + n, m + 2 * n])
+    Qp = np.zeros((n + 1, 3 * n + 1))
+    Qp[:n, :3 * n] = Q
+    vals = Qp[rows[:, :, None], cols[:, None, :]]
+    return rows, cols, vals
 
 
 def small_ops(model: CoupledModel, cm: float, cc: float, ck: float,
@@ -438,7 +513,7 @@ def small_ops(model: CoupledModel, cm: float, cc: float, ck: float,
             raise SolverError("vehicle effective matrix is singular")
         SvW = sla.lu_solve(Sv_lu, W, check_finite=False)
     Q = X - Y @ SvW if model.n_v else X
-    return SmallOps(X, Y, W, Sv_lu, SvW, Q, not model.n_v and not np.any(Q))
+    return SmallOps(X, Y, W, Sv_lu, SvW, Q, not model.n_v and not np.any(Q), _input_blocks(Q))
 
 
 def lu_solve(lu, b: np.ndarray) -> np.ndarray:
@@ -492,9 +567,9 @@ def contact_solve(model, ops, G, p0, g_v):
         If the contact system is singular.
     """
     n_r, n_v = model.n_r, model.n_v
-    A = ops.Q @ G
+    A = ops.Q_times(G)
     A[np.diag_indices(n_r)] += 1.0
-    rhs = ops.Q @ p0
+    rhs = ops.Q_times(p0)
     Svg = None
     if n_v:
         Svg = lu_solve(ops.Sv_lu, g_v)

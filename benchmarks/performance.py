@@ -3,7 +3,7 @@
     python benchmarks/performance.py [--only KEY ...] [--repeat N] [--full]
 
 KEY: deterministic, deterministic-cb, pem, monte-carlo, two-span-pem, two-span-pem-modal,
-hslm, hslm-modal.
+hslm, hslm-modal, scaling-cars, scaling-wavenumbers.
 
 Every run happens in a fresh child process, so that its peak memory (``ru_maxrss`` of the
 child, from the OS) is its own; wall times are medians over ``--repeat`` runs.  Without
@@ -34,15 +34,19 @@ case = modaltsb.load_case(overrides=spec["overrides"])
 cache = {}
 if spec.get("warm"):          # the structure's reduction cached, as in a sweep
     modaltsb.run(case, cache)
+stamps = []
 t0 = time.perf_counter()
-ds = modaltsb.run(case, cache)
+ds = modaltsb.run(case, cache, progress=lambda n, N: stamps.append(time.perf_counter()))
 wall = time.perf_counter() - t0
+skip = min(10, len(stamps) // 4)     # the first steps cache the compliance under the train
+loop_ms = (1e3 * (stamps[-1] - stamps[skip]) / (len(stamps) - 1 - skip)
+           if len(stamps) > skip + 1 else None)
 full_steps = None
 if spec.get("full_case") is not None:
     full = modaltsb.load_case(overrides=spec["full_case"])
     rs = setup(full)
     full_steps = rs.n_steps
-print(json.dumps({"wall_s": wall, "steps": int(ds.sizes["time"]) - 1,
+print(json.dumps({"wall_s": wall, "steps": int(ds.sizes["time"]) - 1, "loop_ms": loop_ms,
                   "full_steps": full_steps,
                   "coordinates": int(ds.attrs.get("n_structural_coordinates", 0)),
                   "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
@@ -155,6 +159,53 @@ def _short_duration(overrides: dict, fraction: float) -> float:
     return max(20 * dt, fraction * (span + case.analysis.run_out + train_len) / v)
 
 
+#: Scaling studies (issue 9): the per-step cost against the number of cars on the
+#: default track (the first n cars of the default train; the track and bridge unchanged),
+#: and the per-step cost of the 2-span PEM against the number of wavenumbers.
+SCALING = {
+    "scaling-cars": ("per-step cost against cars, default deterministic", "train.cars",
+                     [1, 2, 4, 8], {}),
+    "scaling-wavenumbers": ("per-step cost against wavenumbers, 2-span PEM",
+                            "irregularity.n_wavenumbers", [64, 100, 200, 400],
+                            TWO_SPAN_PEM),
+}
+
+
+def per_step(overrides: dict, steps: int, repeat: int, loop: bool = False) -> float:
+    """Cost of one time step [s] of a case, median over ``repeat``: with ``loop``, the
+    mean step of the time loop of one run of ``steps`` steps (from its progress calls,
+    the first steps left out); otherwise the difference of two short runs (``steps`` and
+    2 ``steps`` steps), so that the setup cancels (PEM: progress counts the steps of all
+    blocks)."""
+    import modaltsb
+    from modaltsb.solvers.deterministic import time_step
+    dt = time_step(modaltsb.load_case(overrides=overrides))
+    one = dict(overrides, **{"analysis.duration": steps * dt})
+    if loop:
+        return statistics.median(_child(one)["loop_ms"] for _ in range(repeat)) / 1e3
+    two = dict(overrides, **{"analysis.duration": 2 * steps * dt})
+    a = statistics.median(_child(one)["wall_s"] for _ in range(repeat))
+    b = statistics.median(_child(two)["wall_s"] for _ in range(repeat))
+    return (b - a) / steps
+
+
+def scaling(name: str, repeat: int) -> dict:
+    """Per-step cost at each value of a scaling study and its log-log slope."""
+    import numpy as np
+    label, key, values, base = SCALING[name]
+    cars = ["trailer", "motor", "motor", "trailer", "trailer", "motor", "motor", "trailer"]
+    costs = []
+    for v in values:
+        over = dict(base, **{key: cars[:v] if key == "train.cars" else v})
+        if key == "train.cars":
+            costs.append(per_step(over, 1500, repeat, loop=True))
+        else:
+            costs.append(per_step(over, 20, repeat))
+    slope = float(np.polyfit(np.log(values), np.log(costs), 1)[0])
+    return {"name": name, "label": label, "values": values, "per_step_ms":
+            [1e3 * c for c in costs], "slope": slope}
+
+
 def main(only=None, repeat: int = 1, full: bool = False) -> list[dict]:
     """Measure the targets and print one line each; returns the rows."""
     out = subprocess.run([sys.executable, "-c", _DGEMM], capture_output=True, text=True,
@@ -184,12 +235,27 @@ def main(only=None, repeat: int = 1, full: bool = False) -> list[dict]:
               f"{'met' if ok else 'NOT met'} {note} "
               f"[{time.perf_counter() - t0:.0f} s]", flush=True)
         rows.append(row)
+    for name in SCALING:
+        if only and name not in only:
+            continue
+        t0 = time.perf_counter()
+        try:
+            row = scaling(name, repeat)
+        except RuntimeError as exc:
+            print(f"{SCALING[name][0]:56s} failed: {exc}", flush=True)
+            continue
+        pts = ", ".join(f"{v}: {c:.2f} ms" for v, c in zip(row["values"], row["per_step_ms"]))
+        print(f"{row['label']:56s} slope <= 1.10 {row['slope']:11.2f}  "
+              f"{'met' if row['slope'] <= 1.1 else 'NOT met'} ({pts}) "
+              f"[{time.perf_counter() - t0:.0f} s]", flush=True)
+        rows.append(row)
     return rows
 
 
 if __name__ == "__main__":
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--only", nargs="*", choices=list(TARGETS), help="run these targets")
+    p.add_argument("--only", nargs="*", choices=list(TARGETS) + list(SCALING),
+                   help="run these targets")
     p.add_argument("--repeat", type=int, default=1)
     p.add_argument("--full", action="store_true", help="whole crossings, no extrapolation")
     a = p.parse_args()

@@ -326,8 +326,8 @@ class ContactReader:
         return elem, xi, L
 
     def keys_between(self, x_lo: np.ndarray, x_hi: np.ndarray) -> np.ndarray:
-        """Keys of the element DOFs that the inputs touch while each moves from x_lo to
-        x_hi [m] (unique, sorted)."""
+        """Keys of the element DOFs that the inputs' rows read while each moves from x_lo
+        to x_hi [m] (unique, sorted; DOFs no row reads, e.g. the axial ux, left out)."""
         out = []
         for j, tab in enumerate(self._tables):
             sel = self._member_id == j
@@ -336,7 +336,7 @@ class ContactReader:
             lo, hi = np.clip(lo, 0, None), np.clip(hi, -1, len(tab["x0"]) - 1)
             spans = np.unique(np.concatenate([np.arange(a, b + 1) for a, b in zip(lo, hi)]
                                              + [np.zeros(0, dtype=int)]))
-            out.append(tab["keys"][spans].ravel())
+            out.append(tab["keys"][spans][:, self._touch[sel].any(axis=0)].ravel())
         keys = np.unique(np.concatenate(out)) if out else np.zeros(0, dtype=int)
         return keys[keys >= 0]
 

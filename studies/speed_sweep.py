@@ -12,10 +12,14 @@ acceleration EN 1990, car body, Q/P, ΔP/P) at each speed.
 Small default: one 10 m span without track (the wheels act on the girder), one trailer,
 60 ms, the vertical profile on 4 wavenumbers, 200 and 300 km/h.  ``--full``: the default
 case by PEM at 200, 225, …, 350 km/h (seven runs, hours each on the project's machine
-today).  A plain loop of runs; ``modaltsb.sweep`` takes it over once it has landed.
+today).  The speeds run through ``modaltsb.sweep`` (a local Dask cluster, one point per
+speed; the structure is reduced once and shared), which also gives the verdicts of each
+point.
 """
 
 from __future__ import annotations
+
+import warnings
 
 import _study
 import numpy as np
@@ -31,37 +35,36 @@ SMALL = {**_study.SMALL, **_study.SMALL_RANDOM, "track.kind": "none",
 SMALL_FIGURES = ("girder_acc_z",)
 
 
-def statistics(ds: xr.Dataset) -> xr.Dataset:
-    """The speed-independent layout of one PEM result: per response and element
-    ``<name>_max``, ``<name>_peak``, ``<name>_std_max`` and ``<name>_mean_max`` (responses
-    that stay below the round-off floor, zero by symmetry, left out).
+def without_zero_responses(ds: xr.Dataset) -> xr.Dataset:
+    """The sweep's result without the responses that stay below the round-off floor at
+    every speed (zero by symmetry, e.g. the lateral responses of a vertical profile).
 
     Parameters
     ----------
     ds : xarray.Dataset
-        A PEM result.
+        A PEM speed sweep (:func:`modaltsb.sweep.sweep`).
 
     Returns
     -------
     xarray.Dataset
-        The four statistics of every standard response with σ [unit of the response].
+        The same without ``<name>_max``, ``_peak``, ``_std_max`` and ``_mean_max`` of those
+        responses.
     """
-    out = xr.Dataset()
+    drop = []
     for r in STANDARD_RESPONSES:
-        if f"{r}_std" not in ds:
+        if f"{r}_max" not in ds:
             continue
-        units = ds[r].attrs.get("units", "")
-        if not float(ds[f"{r}_max"].max()) > ROUNDOFF_FLOOR.get(units, 0.0):
-            continue                                    # zero by symmetry
-        out[f"{r}_max"] = ds[f"{r}_max"].assign_attrs(units=units)
-        out[f"{r}_peak"] = ds[f"{r}_peak"].assign_attrs(units=units)
-        out[f"{r}_std_max"] = ds[f"{r}_std"].max("time").assign_attrs(units=units)
-        out[f"{r}_mean_max"] = abs(ds[r]).max("time").assign_attrs(units=units)
-    return out
+        floor = ROUNDOFF_FLOOR.get(ds[f"{r}_max"].attrs.get("units", ""), 0.0)
+        if not float(ds[f"{r}_max"].max()) > floor:
+            drop += [f"{r}{s}" for s in ("_max", "_peak", "_std_max", "_mean_max")
+                     if f"{r}{s}" in ds]
+    return ds.drop_vars(drop)
 
 
-def main(full: bool = False, outdir=None, overrides=None, speeds=None) -> xr.Dataset:
-    """PEM at each speed; the sweep dataset, verdict table, figures.
+def main(full: bool = False, outdir=None, overrides=None, speeds=None, folder=None,
+         workers=None) -> xr.Dataset:
+    """PEM at each speed through :func:`modaltsb.sweep.sweep`; the sweep dataset, verdict
+    table, figures.
 
     Parameters
     ----------
@@ -73,27 +76,40 @@ def main(full: bool = False, outdir=None, overrides=None, speeds=None) -> xr.Dat
         Case keys applied last (dotted keys, or ``KEY=VALUE`` strings as ``--set``).
     speeds : sequence of float, optional
         Train speeds [km h-1] (default 200, 300; full 200, 225, …, 350).
+    folder : path-like, optional
+        The sweep folder (a file per finished speed; rerunning resumes); default a
+        temporary folder.
+    workers : int, optional
+        Worker processes of the local Dask cluster (default: the machine's cores).
 
     Returns
     -------
     xarray.Dataset
         Dim ``speed_kmh``; ``<name>_max``, ``<name>_peak``, ``<name>_std_max``,
-        ``<name>_mean_max`` (speed_kmh, elements…) [unit of the response]; ``wall_time``
+        ``<name>_mean_max`` (speed_kmh, elements…) [unit of the response]; the verdicts
+        (``verdict_value``, ``verdict_status``, … along ``verdict``); ``wall_time``
         (speed_kmh) [s].
+
+    Raises
+    ------
+    RuntimeError
+        When a speed failed (its error text).
     """
-    speeds = list(speeds or (np.arange(200.0, 351.0, 25.0) if full else (200.0, 300.0)))
+    from modaltsb.sweep import sweep
+    speeds = [float(v) for v in (speeds or (np.arange(200.0, 351.0, 25.0) if full
+                                             else (200.0, 300.0)))]
     base = _study.load(full, SMALL, _study.PAPER_PEM, overrides)
     out = _study.folder("speed_sweep", outdir)
-    cache = _study.CACHE
-    runs = [_study.run(base.replace({"analysis.speed_kmh": float(v)}), cache)
-            for v in speeds]
-    ds = xr.concat([statistics(r.result) for r in runs], dim="speed_kmh",
-                   coords="minimal", compat="override")
-    ds = ds.assign_coords(speed_kmh=("speed_kmh", np.asarray(speeds, float),
-                                     {"units": "km h-1", "long_name": "train speed"}))
-    ds["wall_time"] = ("speed_kmh", np.array([r.wall_time for r in runs]),
-                       {"units": "s", "long_name": "wall time of the PEM run"})
-    verdict_rows = _verdicts(runs, speeds)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sw = sweep(base, {"analysis.speed_kmh": speeds}, folder=folder, workers=workers,
+                   progress=False)
+    warns = sorted({" ".join(str(w.message).split()) for w in caught})
+    bad = [f"{v:g} km/h: {e}" for v, st, e in zip(speeds, sw.status.values, sw.error.values)
+           if st != "ok"]
+    if bad:
+        raise RuntimeError("speed sweep: " + "; ".join(bad))
+    ds = without_zero_responses(sw)
     files = [_study.write_dataset(ds, out / "speed_sweep.nc", base)]
     plots = _study.plots_module()
     if plots is not None:
@@ -102,27 +118,37 @@ def main(full: bool = False, outdir=None, overrides=None, speeds=None) -> xr.Dat
         for r in names:
             files.append(_study.save(plots.figure(ds, "sweep", r), out / f"sweep_{r}.png",
                                      full))
-    files.append(_readme(out, ds, verdict_rows, speeds, full,
-                         sorted({w for r in runs for w in r.warnings})))
+    files.append(_readme(out, ds, _verdicts(ds), speeds, full, warns))
     _study.done(out, files)
     return ds
 
 
-def _verdicts(runs, speeds) -> list | None:
-    """Rows (check, statistic, status at each speed) of modaltsb.post.verdicts."""
-    try:
-        from modaltsb.post.verdicts import verdict_records
-    except ImportError:
+def _verdicts(ds: xr.Dataset) -> list | None:
+    """Rows (check, statistic, value against the limit and status at each speed) of the
+    sweep's verdicts (``modaltsb.post.verdicts``, docs/verdicts.md)."""
+    if "verdict_status" not in ds:
         return None
-    table: dict = {}
-    for k, r in enumerate(runs):
-        for v in verdict_records(r.result):
-            key = (v.check, v.statistic.split(":")[0])
-            units = "" if v.units in ("", "1") else f" {v.units}"
-            table.setdefault(key, [""] * len(speeds))[k] = \
-                f"{v.value:.3g}{units} ≤ {v.limit:g}: {v.status}" \
-                if v.comparison == "<=" else f"{v.value:.3g}{units}: {v.status}"
-    return [[c, s, *cells] for (c, s), cells in table.items()]
+    def first(at, name):              # a coordinate, per point where the points differ
+        return str(np.ravel(at[name].values)[0])
+
+    rows = []
+    for label in ds.verdict.values:
+        at = ds.sel(verdict=label)
+        check = str(label).split(" ")[0]
+        stat = first(at, "verdict_statistic").split(":")[0]
+        units = first(at, "verdict_units")
+        units = "" if units in ("", "1") else f" {units}"
+        cells = []
+        for value, limit, status in zip(at.verdict_value.values, at.verdict_limit.values,
+                                        at.verdict_status.values):
+            if status == "":                      # no such check at this speed
+                cells.append("")
+            elif first(at, "verdict_comparison") == "<=":
+                cells.append(f"{value:.3g}{units} ≤ {limit:g}: {status}")
+            else:
+                cells.append(f"{value:.3g}{units}: {status}")
+        rows.append([check, stat, *cells])
+    return rows
 
 
 def _readme(out, ds, verdict_rows, speeds, full, warns):

@@ -127,13 +127,16 @@ def serial(case, params):
 
 def assert_matches_serial(ds, spec, points, rtol=1e-12):
     """Every summary value of every point equals the serial run (relative to the
-    response's largest value), and the outer join pads the rest with NaN."""
+    response's largest value; text equal), and the outer join pads the rest with NaN."""
     for index, ref in points.items():
         at = ds.isel(dict(zip(spec.dims, index)))
         assert at.status.item() == "ok" and at.error.item() == ""
         for name, r in ref.data_vars.items():
             got = at[name]
             inside = got.sel({d: r[d].values for d in r.dims})
+            if r.dtype.kind in "OUS":                # text (verdict_status): equal
+                assert inside.values.tolist() == r.values.tolist(), (name, index)
+                continue
             scale = float(np.nanmax(np.abs(r.values), initial=0.0))
             diff = np.abs(inside.values - r.values)
             np.testing.assert_array_equal(np.isnan(inside.values), np.isnan(r.values))

@@ -14,7 +14,10 @@ variable                  deterministic                   PEM / Monte Carlo
 ========================  ==============================  ==============================
 
 each along the response's own dims (``span``, ``wheelset``, ``side``, ``car``), plus
-``static_wheel_load``.  Responses that do not apply (the car body of an axle-load train:
+``static_wheel_load`` and the verdicts of :func:`modaltsb.post.verdicts.verdict_records`
+along a ``verdict`` dim (:func:`verdict_summary`: value, limit, utilization and status of
+each check, e.g. ``deck_acceleration girder_acc_z_max``, the EN 1990 deck acceleration
+filtered as the clause asks).  Responses that do not apply (the car body of an axle-load train:
 NaN at every time) give NaN.  With ``keep_time`` the time histories (``<name>`` and, for
 random runs, ``<name>_std``) are kept as well.
 """
@@ -22,10 +25,12 @@ random runs, ``<name>_std``) are kept as well.
 from __future__ import annotations
 
 import warnings
+from collections import Counter
 
+import numpy as np
 import xarray as xr
 
-__all__ = ["summarize", "response_names_of", "SUMMARY_SUFFIXES"]
+__all__ = ["summarize", "response_names_of", "verdict_summary", "SUMMARY_SUFFIXES"]
 
 #: Summary variables of each response, by method.
 SUMMARY_SUFFIXES = {"deterministic": ("_max",),
@@ -66,6 +71,62 @@ def _with(da: xr.DataArray, units: str | None, long_name: str,
     if units is not None:
         da.attrs["units"] = units
     return da
+
+
+def verdict_label(check: str, statistic: str) -> str:
+    """The ``verdict`` coordinate of a record: the check, and the statistic's variable
+    where the statistic names one (PEM and Monte Carlo: ``<name>_max`` or ``_peak``)."""
+    head = statistic.split(":")[0].strip()
+    return f"{check} {head}" if ":" in statistic and " " not in head else check
+
+
+def verdict_summary(ds: xr.Dataset) -> dict:
+    """The verdicts of a result as variables along a ``verdict`` dim.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A result of :func:`modaltsb.run`.
+
+    Returns
+    -------
+    dict of str to xarray.DataArray
+        ``verdict_value`` (the value found, in the units of the ``verdict_units``
+        coordinate), ``verdict_limit``, ``verdict_utilization`` (value over limit [1]) and
+        ``verdict_status`` (``pass``, ``fail``, …); empty when the result gives no verdicts.
+    """
+    from modaltsb.post.verdicts import verdict_records
+    rows = verdict_records(ds)
+    if not rows:
+        return {}
+    labels, seen = [], Counter()
+    for r in rows:
+        label = verdict_label(r.check, r.statistic)
+        seen[label] += 1
+        labels.append(label if seen[label] == 1 else f"{label} ({seen[label]})")
+    coords = {"verdict": ("verdict", np.array(labels, dtype=object),
+                          {"long_name": "check against a standard's limit (docs/verdicts.md)"}),
+              "verdict_units": ("verdict", np.array([r.units for r in rows], dtype=object),
+                                {"long_name": "units of verdict_value and verdict_limit"}),
+              "verdict_statistic": ("verdict", np.array([r.statistic for r in rows],
+                                                        dtype=object),
+                                    {"long_name": "the statistic the check reads"}),
+              "verdict_comparison": ("verdict", np.array([r.comparison for r in rows],
+                                                         dtype=object),
+                                     {"long_name": "how the value must compare with the "
+                                                   "limit to pass"})}
+    def var(values, attrs):
+        return xr.DataArray(np.asarray(values), dims="verdict", coords=coords, attrs=attrs)
+    return {
+        "verdict_value": var([r.value for r in rows], {
+            "long_name": "value found by the check (units: verdict_units)"}),
+        "verdict_limit": var([r.limit for r in rows], {
+            "long_name": "limit of the check (units: verdict_units)"}),
+        "verdict_utilization": var([r.utilization for r in rows], {
+            "long_name": "value over limit", "units": "1"}),
+        "verdict_status": var(np.array([r.status for r in rows], dtype=object), {
+            "long_name": "pass or fail against the limit"}),
+    }
 
 
 def summarize(ds: xr.Dataset, keep_time: bool = False) -> xr.Dataset:
@@ -115,6 +176,7 @@ def summarize(ds: xr.Dataset, keep_time: bool = False) -> xr.Dataset:
     for name in _PASSED:
         if name in ds:
             out[name] = ds[name].copy()
+    out.update(verdict_summary(ds))
     if keep_time:
         for name in response_names_of(ds):
             out[name] = ds[name].copy()

@@ -28,17 +28,22 @@ before or after the bridge.
     python studies/hslm.py --full     nine spans, A1 … A10, 150 … 420 km/h (550 runs)
 
 Small default: one 32.5 m span, HSLM-A1, 300, 330 and 360 km/h.  ``--full``: the nine
-spans of the default case, the ten trains, 55 speeds (a few seconds per run today).
+spans of the default case, the ten trains, 55 speeds.  The points run through
+``modaltsb.sweep`` (a local Dask cluster; the system modes are computed once and shared),
+and each point's deck value is its EN 1990 verdict (``verdict_value`` of
+``deck_acceleration``).
 """
 
 from __future__ import annotations
+
+import warnings
 
 import _study
 import numpy as np
 import xarray as xr
 
 import modaltsb
-from modaltsb.post.verdicts import LIMITS, deck_cutoff, lowpass
+from modaltsb.post.verdicts import LIMITS, deck_cutoff
 from modaltsb.vehicle.axle_loads import HSLM_A
 
 #: The built-in HSLM-A train names, A1 … A10.
@@ -136,8 +141,10 @@ def resonance_speeds(f1: float, D: float, v_range=(150.0, 420.0), i_max: int = 4
             if v_range[0] <= 3.6 * f1 * D / i <= v_range[1]]
 
 
-def main(full: bool = False, outdir=None, overrides=None, trains=None, speeds=None) -> xr.Dataset:
-    """Every train at every speed; envelope, resonance speeds, limits; figure and table.
+def main(full: bool = False, outdir=None, overrides=None, trains=None, speeds=None,
+         folder=None, workers=None) -> xr.Dataset:
+    """Every train at every speed through :func:`modaltsb.sweep.sweep`; envelope,
+    resonance speeds, limits; figure and table.
 
     Parameters
     ----------
@@ -151,6 +158,11 @@ def main(full: bool = False, outdir=None, overrides=None, trains=None, speeds=No
         Built-in train names (default hslm_a1; full hslm_a1 … hslm_a10).
     speeds : sequence of float, optional
         Speeds [km h-1] (default 300, 330, 360; full 150, 155, …, 420).
+    folder : path-like, optional
+        The sweep folder (a file per finished point; rerunning resumes); default a
+        temporary folder.
+    workers : int, optional
+        Worker processes of the local Dask cluster (default: the machine's cores).
 
     Returns
     -------
@@ -158,38 +170,48 @@ def main(full: bool = False, outdir=None, overrides=None, trains=None, speeds=No
         ``acc_max`` (train, speed_kmh) [m s-2]: max over spans and time of the filtered
         midspan acceleration, ``acc_max_unfiltered`` [m s-2], ``disp_max`` [m]; attrs
         ``f1``, ``f_c`` [Hz], ``damping_ratio``, the limits.
+
+    Raises
+    ------
+    RuntimeError
+        When a point failed (its error text).
     """
+    from modaltsb.sweep import sweep
     trains = list(trains or (TRAINS if full else ("hslm_a1",)))
-    speeds = list(speeds or (np.arange(150.0, 421.0, 5.0) if full else (300.0, 330.0, 360.0)))
+    speeds = [float(v) for v in (speeds or (np.arange(150.0, 421.0, 5.0) if full
+                                             else (300.0, 330.0, 360.0)))]
     base = bridge_case(9 if full else 1, overrides)
     f1_cf, f3, fc = deck_cutoff(base)
     f1 = first_frequency(base)
     out = _study.folder("hslm", outdir)
-    cache = _study.CACHE
-    acc = np.full((len(trains), len(speeds)), np.nan)
-    acc_raw, disp, wall = acc.copy(), acc.copy(), acc.copy()
-    warns: set = set()
-    for a, name in enumerate(trains):
-        for b, v in enumerate(speeds):
-            r = _study.run(base.replace({"train.cars": [name], "analysis.speed_kmh": float(v)}),
-                           cache)
-            ds = r.result
-            a_z = ds.girder_acc_z.transpose(..., "time")
-            acc[a, b] = float(np.max(np.abs(lowpass(a_z.values, float(ds.attrs["dt"]), fc))))
-            acc_raw[a, b] = float(abs(a_z).max())
-            disp[a, b] = float(abs(ds.girder_disp_z).max())
-            wall[a, b] = r.wall_time
-            warns |= set(r.warnings)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sw = sweep(base, {"train.cars": [[t] for t in trains], "analysis.speed_kmh": speeds},
+                   folder=folder, workers=workers, progress=False)
+    warns = sorted({" ".join(str(w.message).split()) for w in caught})
+    bad = [f"{t} at {v:g} km/h: {sw.error.values[a, b]}"
+           for a, t in enumerate(trains) for b, v in enumerate(speeds)
+           if sw.status.values[a, b] != "ok"]
+    if bad:
+        raise RuntimeError("HSLM sweep: " + "; ".join(bad))
+    sw = sw.rename({"cars": "train"})
+    # the EN 1990 deck check of each point: the midspan acceleration low-pass filtered at
+    # f_c = deck_cutoff(case), as modaltsb.post.verdicts does it (the same case, so the same
+    # f_c as here)
+    acc = sw.verdict_value.sel(verdict="deck_acceleration").transpose("train", "speed_kmh")
+    acc_raw = sw.girder_acc_z_max.max("span").transpose("train", "speed_kmh")
+    disp = sw.girder_disp_z_max.max("span").transpose("train", "speed_kmh")
+    wall = sw.wall_time.transpose("train", "speed_kmh")
     L = base.bridge.span_length
     dims = ("train", "speed_kmh")
     res = xr.Dataset(
-        {"acc_max": (dims, acc, {"units": "m s-2", "long_name": "max over spans and time of "
+        {"acc_max": (dims, acc.values, {"units": "m s-2", "long_name": "max over spans and time of "
                                  f"the midspan vertical acceleration, low-pass {fc:.3g} Hz"}),
-         "acc_max_unfiltered": (dims, acc_raw, {"units": "m s-2", "long_name": "max over "
+         "acc_max_unfiltered": (dims, acc_raw.values, {"units": "m s-2", "long_name": "max over "
                                 "spans and time of the midspan vertical acceleration"}),
-         "disp_max": (dims, disp, {"units": "m", "long_name": "max over spans and time of "
+         "disp_max": (dims, disp.values, {"units": "m", "long_name": "max over spans and time of "
                                    "the midspan vertical deflection"}),
-         "wall_time": (dims, wall, {"units": "s", "long_name": "wall time of the run"})},
+         "wall_time": (dims, wall.values, {"units": "s", "long_name": "wall time of the run"})},
         coords={"train": ("train", np.array(trains, dtype=object)),
                 "speed_kmh": ("speed_kmh", np.asarray(speeds, float),
                               {"units": "km h-1", "long_name": "train speed"}),
@@ -204,7 +226,7 @@ def main(full: bool = False, outdir=None, overrides=None, trains=None, speeds=No
     files = [_study.write_dataset(res, out / "hslm.nc", base)]
     if _study.plots_module() is not None:
         files.append(_figure(out, res, full))
-    files.append(_readme(out, res, full, sorted(warns)))
+    files.append(_readme(out, res, full, warns))
     _study.done(out, files)
     return res
 
@@ -295,5 +317,10 @@ def _readme(out, res, full, warns):
 
 
 if __name__ == "__main__":
-    args = _study.parser(__doc__).parse_args()
-    main(full=args.full, outdir=args.outdir, overrides=args.overrides)
+    p = _study.parser(__doc__)
+    p.add_argument("--folder", help="sweep folder: a file per finished point; rerunning "
+                                    "with it resumes (default: a temporary folder)")
+    p.add_argument("--workers", type=int, help="worker processes (default: the cores)")
+    args = p.parse_args()
+    main(full=args.full, outdir=args.outdir, overrides=args.overrides, folder=args.folder,
+         workers=args.workers)

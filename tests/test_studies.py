@@ -135,6 +135,14 @@ def test_hslm(tmp_path):
     # HSLM-A1 (D = 18 m) resonates at f1 D = 363 km/h: the 360 km/h run is the largest
     acc = ds.acc_max.sel(train="hslm_a1")
     assert float(acc.sel(speed_kmh=360.0)) > 2 * float(acc.sel(speed_kmh=300.0))
+    # the sweep's deck verdict is the midspan acceleration low-pass filtered at f_c: the
+    # same as filtering the run's own history here
+    from modaltsb.post.verdicts import lowpass
+    one = modaltsb.run(hslm.bridge_case(1).replace(
+        {"train.cars": ["hslm_a1"], "analysis.speed_kmh": 360.0}))
+    a_z = one.girder_acc_z.transpose(..., "time").values
+    direct = np.max(np.abs(lowpass(a_z, float(one.attrs["dt"]), ds.attrs["f_c"])))
+    assert float(acc.sel(speed_kmh=360.0)) == pytest.approx(direct, rel=1e-12)
 
 
 def test_parameters(tmp_path):

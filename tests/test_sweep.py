@@ -334,6 +334,49 @@ def test_killed_sweep_resumes_with_only_the_missing_points(client, tmp_path):
     xr.testing.assert_equal(ds.drop_vars("wall_time"), whole.drop_vars("wall_time"))
 
 
+def test_a_worker_killed_mid_sweep_loses_only_its_running_point(client, tmp_path):
+    """A worker process is killed (SIGKILL) while it runs a point: the nanny restarts it,
+    the scheduler runs the lost point again, every point ends ok and equals the serial
+    run, and the files of the points finished before the kill are not written again."""
+    import threading
+    longer = {**LOADS, "analysis.duration": 1.0, "analysis.dt": 2e-4}   # ~0.5 s a point
+    case = modaltsb.load_case(overrides=longer)
+    params = {"analysis.speed_kmh": "150:220:10"}                     # 8 points
+    folder = tmp_path / "k"
+    killed: dict = {}
+
+    def kill_a_busy_worker():
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 60:
+            if list(folder.glob("point-*.nc")):
+                busy = [w for w, keys in client.processing().items() if keys]
+                if busy:
+                    pid = client.run(os.getpid, workers=[busy[0]])[busy[0]]
+                    killed["files"] = {f.name: f.stat().st_mtime_ns
+                                       for f in folder.glob("point-*.nc")}
+                    os.kill(pid, signal.SIGKILL)
+                    killed["worker"] = busy[0]
+                    return
+            time.sleep(0.005)
+
+    thread = threading.Thread(target=kill_a_busy_worker)
+    thread.start()
+    try:
+        ds = sweep(case, params, client=client, folder=folder, progress=False)
+    finally:
+        thread.join()
+        client.wait_for_workers(2, timeout=60)
+    assert "worker" in killed, "no worker was busy after the first point"
+    assert 1 <= len(killed["files"]) < 8
+    assert (ds.status == "ok").all() and ds.attrs["sweep_points_run"] == 8
+    for name, mtime in killed["files"].items():
+        assert (folder / name).stat().st_mtime_ns == mtime, name
+    spec, points, _ = serial(case, params)
+    assert_matches_serial(ds, spec, points)
+    print(f"killed a worker with {len(killed['files'])} of 8 point files written; "
+          "all 8 points ok")
+
+
 # --------------------------------------------------------------------------- loopback
 def test_sweep_on_a_scheduler_started_on_loopback(scheduler, tmp_path):
     case = modaltsb.load_case(overrides=LOADS)

@@ -5,8 +5,12 @@ by component and ``[reduction]`` table) and the system modes (keyed by the struc
 tables) are looked up there before they are computed.  :class:`DiskCache` is such a
 mapping backed by a folder: one pickle per entry, named by the SHA-256 of the key's
 ``repr`` (the keys are tuples of frozen dataclasses and strings, whose ``repr`` is
-deterministic).  Entries are written atomically (a temporary file, then a rename), so an
-interrupted run leaves no half-written entry.  ``modaltsb run --cache DIR`` uses it.
+deterministic).  A file holds two pickles: a header with the key, then the value, so that
+a lookup (``key in cache``, as the solvers and the sweep make before computing) and
+iteration read the header only, not a value of hundreds of MB (system modes); files of
+the earlier one-pickle layout (key, value) are still read.  Entries are written
+atomically (a temporary file, then a rename), so an interrupted run leaves no half-written
+entry.  ``modaltsb run --cache DIR`` uses it.
 
 The folder is checked when the cache is made (a :class:`~modaltsb.errors.CaseError` naming
 the path if it is a file, lies under a file, or cannot be written) and created only when
@@ -53,22 +57,31 @@ class DiskCache(MutableMapping):
         return self.folder / f"{digest}.pkl"
 
     def __getitem__(self, key):
-        p = self._path(key)
         try:
-            with open(p, "rb") as f:
-                stored_key, value = pickle.load(f)
+            with open(self._path(key), "rb") as f:
+                stored_key, value = _read_header(f)
+                if repr(stored_key) != repr(key):    # a hash collision: treat as absent
+                    raise KeyError(key)
+                return pickle.load(f) if value is _AFTER else value
         except FileNotFoundError:
             raise KeyError(key) from None
-        if repr(stored_key) != repr(key):        # a hash collision: treat as absent
-            raise KeyError(key)
-        return value
+
+    def __contains__(self, key) -> bool:
+        """Whether ``key`` is stored, from the file's header (the value is not read)."""
+        try:
+            with open(self._path(key), "rb") as f:
+                return repr(_read_header(f)[0]) == repr(key)
+        except FileNotFoundError:
+            return False
 
     def __setitem__(self, key, value) -> None:
         self.folder.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=self.folder, suffix=".tmp")
         try:
             with os.fdopen(fd, "wb") as f:
-                pickle.dump((key, value), f, protocol=pickle.HIGHEST_PROTOCOL)
+                pickle.dump({"format": _FORMAT, "key": key}, f,
+                            protocol=pickle.HIGHEST_PROTOCOL)
+                pickle.dump(value, f, protocol=pickle.HIGHEST_PROTOCOL)
             os.replace(tmp, self._path(key))
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
@@ -83,10 +96,27 @@ class DiskCache(MutableMapping):
     def __iter__(self):
         for p in sorted(self.folder.glob("*.pkl")):
             with open(p, "rb") as f:
-                yield pickle.load(f)[0]
+                yield _read_header(f)[0]
 
     def __len__(self) -> int:
         return sum(1 for _ in self.folder.glob("*.pkl"))
+
+
+#: Header of an entry file: ``{"format": _FORMAT, "key": key}``, the value follows.
+_FORMAT = "modaltsb-cache-2"
+#: Marks a value that follows the header in the file.
+_AFTER = object()
+
+
+def _read_header(f):
+    """(key, value) of an entry file open at its start: value :data:`_AFTER` when it
+    follows the header (read it with one more ``pickle.load``), the value itself in the
+    earlier one-pickle layout."""
+    head = pickle.load(f)
+    if isinstance(head, dict) and head.get("format") == _FORMAT:
+        return head["key"], _AFTER
+    stored_key, value = head
+    return stored_key, value
 
 
 def check_folder(folder) -> None:

@@ -31,6 +31,42 @@ def test_mapping_behaviour(tmp_path):
     assert not list((tmp_path / "c").glob("*.tmp"))
 
 
+def _refuse_to_load():
+    raise RuntimeError("the value was unpickled")
+
+
+class _LoadsBadly:
+    """Pickles fine; unpickling it raises (so reading the value shows)."""
+
+    def __reduce__(self):
+        return (_refuse_to_load, ())
+
+
+def test_lookups_and_iteration_read_the_key_only(tmp_path):
+    c = DiskCache(tmp_path)
+    key = ("system_modes", 3, ("span", 32.5))
+    c[key] = _LoadsBadly()
+    assert key in c and ("other",) not in c          # the value is not read
+    assert list(c) == [key] and len(c) == 1
+    with pytest.raises(RuntimeError, match="unpickled"):
+        c[key]
+
+
+def test_entries_of_the_one_pickle_layout_are_still_read(tmp_path):
+    c = DiskCache(tmp_path)
+    key = ("a", (1.0, "b"))
+    with open(c._path(key), "wb") as f:             # the layout before the header
+        pickle.dump((key, np.arange(4)), f)
+    assert key in c and list(c) == [key]
+    np.testing.assert_array_equal(c[key], np.arange(4))
+    other = ("b",)
+    with open(c._path(other), "wb") as f:            # a file under another key's name
+        pickle.dump((key, 1), f)
+    assert other not in c
+    with pytest.raises(KeyError):
+        c[other]
+
+
 def test_failed_write_leaves_nothing(tmp_path):
     class Unpicklable:
         def __reduce__(self):

@@ -42,7 +42,7 @@ from hypothesis import strategies as st
 from modaltsb.cache import DiskCache
 from modaltsb.case import Approach, Bridge, Reduction, Track, load_case
 from modaltsb.reduction import synthesis
-from modaltsb.reduction.synthesis import build_structure
+from modaltsb.reduction.synthesis import build_structure, component_reduction
 from modaltsb.solvers import deterministic
 from modaltsb.solvers.deterministic import setup
 
@@ -190,8 +190,9 @@ def record_layouts():
 def test_a_cache_hit_is_never_stale(base, base_cache, dotted):
     """Change one structural key and build with a cache holding only the base's reduced
     components: every component taken from the cache (not reduced again) is identical to
-    the one the new case builds, under the same reduction table — a changed component or
-    table is a miss.  Keys that only place components (n_spans, approach lengths) miss
+    the one the new case builds, under the same reduction table (the system-mode keys
+    aside: they shape the second reduction only) — a changed component or table is a
+    miss.  Keys that only place components (n_spans, approach lengths) miss
     nothing."""
     base_layout, cache = base_cache
     new = base.replace({dotted: perturb(base, dotted)})
@@ -206,7 +207,8 @@ def test_a_cache_hit_is_never_stale(base, base_cache, dotted):
         old = base_layout.components[kind]                  # a hit: the base's entry
         assert part.reduced.component is old, kind
         assert same_component(comp, old), f"{dotted}: stale {kind} from the cache"
-        assert new.reduction == base.reduction, f"{dotted}: {kind} reduced for another table"
+        assert component_reduction(new.reduction) == component_reduction(base.reduction), \
+            f"{dotted}: {kind} reduced for another table"
     if dotted in ("bridge.n_spans", "approach.length_before", "approach.length_after"):
         assert calls == [], dotted
 
@@ -255,7 +257,8 @@ def test_warm_caches_give_the_structure_built_from_scratch(change):
         for part in warm.parts:
             old = base_parts.get(part.placement.kind)
             if old is not None and (not same_component(part.component, old.component)
-                                    or new.reduction != base.reduction):
+                                    or component_reduction(new.reduction)
+                                    != component_reduction(base.reduction)):
                 assert part.reduced is not old.reduced
         # only kinds whose cache key is new were reduced, each once
         assert len(calls) == len(set(calls)) <= len(warm.layout.components)
@@ -281,6 +284,23 @@ def test_unchanged_placement_and_non_structural_changes_hit(base, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == files
     for p, q in zip(again.parts, S.parts):
         assert p.reduced is q.reduced
+
+
+@pytest.mark.parametrize("over", [{"reduction.system_modes": "truncated"},
+                                  {"reduction.system_cutoff_hz": 150.0},
+                                  {"reduction.system_damping": "diagonal"}])
+def test_system_mode_keys_reuse_the_components(base, over):
+    """The system-mode keys shape the second reduction only: the components of a case
+    that differs in them alone are the very objects of the base's (nothing reduced)."""
+    cache: dict = {}
+    S = build_structure(base, cache)
+    with count_reductions() as calls:
+        T = build_structure(base.replace(over), cache)
+    assert calls == []
+    for p, q in zip(T.parts, S.parts):
+        assert p.reduced is q.reduced
+    assert component_reduction(base.replace(over).reduction) == \
+        component_reduction(base.reduction)
 
 
 # ------------------------------------------------------------------ system modes (setup)

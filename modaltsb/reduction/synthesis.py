@@ -14,7 +14,7 @@ studies), keyed by (component key, reduction settings).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 from typing import MutableMapping
 
 import numpy as np
@@ -24,7 +24,48 @@ from modaltsb.case import Case
 from modaltsb.reduction.craig_bampton import ReducedComponent, reduce_component
 from modaltsb.structure.builder import Layout, Placement, build_layout
 
-__all__ = ["Structure", "PlacedComponent", "build_structure"]
+__all__ = ["Structure", "PlacedComponent", "build_structure", "component_key",
+           "component_reduction", "SYSTEM_KEYS"]
+
+#: The ``[reduction]`` keys of the second reduction (system modes): they shape the system
+#: modes, never a component's Craig–Bampton basis.
+SYSTEM_KEYS = ("system_modes", "system_cutoff_hz", "system_damping", "system_residual")
+
+
+def component_reduction(red):
+    """The ``[reduction]`` table as a component's reduction sees it: the system-mode keys
+    (:data:`SYSTEM_KEYS`) blanked (None), so that runs differing only in those share
+    their reduced components.
+
+    Parameters
+    ----------
+    red : Reduction
+        A case's ``[reduction]`` table.
+
+    Returns
+    -------
+    Reduction
+        The same table with the system-mode keys None.
+    """
+    return replace(red, **{f.name: None for f in fields(red) if f.name in SYSTEM_KEYS})
+
+
+def component_key(comp, red) -> tuple:
+    """The cache key of one reduced component: its own key and the reduction it needs.
+
+    Parameters
+    ----------
+    comp : Component
+        The component (``build_layout(case).components[kind]``).
+    red : Reduction
+        The case's ``[reduction]`` table.
+
+    Returns
+    -------
+    tuple
+        ``(comp.key, component_reduction(red))``.
+    """
+    return (comp.key, component_reduction(red))
 
 
 @dataclass(frozen=True, eq=False)
@@ -188,7 +229,7 @@ def build_structure(case: Case, cache: MutableMapping | None = None) -> Structur
     cache = {} if cache is None else cache
     reduced = {}
     for kind, comp in layout.components.items():
-        ckey = (comp.key, red)
+        ckey = component_key(comp, red)
         if ckey not in cache:
             cache[ckey] = reduce_component(comp, red)
         reduced[kind] = cache[ckey]

@@ -43,11 +43,29 @@ import scipy.sparse.linalg as spla
 from modaltsb.errors import ModelError, SolverError
 from modaltsb.reduction.synthesis import Structure
 
-__all__ = ["ModalStructure", "system_modes", "DENSE_LIMIT", "Inertia", "inertia",
+__all__ = ["ModalStructure", "system_modes", "system_modes_key", "DENSE_LIMIT", "Inertia",
+           "inertia",
            "count_below", "INERTIA_MARGIN", "DENSE_INERTIA_LIMIT"]
 
 #: Structures with more coordinates than this use the sparse (sliced Lanczos) eigensolver.
 DENSE_LIMIT = 3000
+
+
+def system_modes_key(case) -> tuple:
+    """The cache key of a structure's system modes: everything that shapes them (track,
+    bridge, approaches, the whole ``[reduction]`` table), nothing of the train or the run.
+
+    Parameters
+    ----------
+    case : Case
+        The case.
+
+    Returns
+    -------
+    tuple
+        ``("system_modes", track, bridge, approach, reduction)``.
+    """
+    return ("system_modes", case.track, case.bridge, case.approach, case.reduction)
 
 
 @dataclass(frozen=True, eq=False)

@@ -28,7 +28,7 @@ from modaltsb.errors import CaseError
 from modaltsb.interaction.contact import ContactReader
 from modaltsb.interaction.irregularity import COMPONENTS, Modulation, rail_map, read_profile
 from modaltsb.reduction.synthesis import Structure, build_structure
-from modaltsb.reduction.system_modes import system_modes
+from modaltsb.reduction.system_modes import system_modes, system_modes_key
 from modaltsb.results import global_attrs
 from modaltsb.solvers.coupled import integrate
 from modaltsb.solvers.moving_load import integrate_loads, is_moving_load
@@ -209,7 +209,7 @@ def setup(case: Case, cache: MutableMapping | None = None,
     modal = None
     if S is not None and case.reduction.system_modes == "truncated":
         # the modes depend on the structure only: reused from the cache like the components
-        mkey = ("system_modes", case.track, case.bridge, case.approach, case.reduction)
+        mkey = system_modes_key(case)
         modal = None if cache is None else cache.get(mkey)
         if modal is None:
             modal = system_modes(S, case.reduction.system_cutoff_hz,

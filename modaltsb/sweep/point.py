@@ -24,6 +24,7 @@ import xarray as xr
 
 from modaltsb.cache import DiskCache
 from modaltsb.case import Case
+from modaltsb.reduction.system_modes import system_modes_key
 from modaltsb.sweep.summary import summarize
 from modaltsb.threads import blas_threads
 
@@ -108,23 +109,6 @@ def structure_key(case: Case) -> tuple | None:
     return (case.track, case.bridge, case.approach, case.reduction)
 
 
-def system_modes_key(case: Case) -> tuple:
-    """The cache key of a structure's system modes, as :func:`~modaltsb.solvers.
-    deterministic.setup` uses it.
-
-    Parameters
-    ----------
-    case : Case
-        The case.
-
-    Returns
-    -------
-    tuple
-        ``("system_modes", track, bridge, approach, reduction)``.
-    """
-    return ("system_modes", case.track, case.bridge, case.approach, case.reduction)
-
-
 def import_solvers() -> None:
     """Import the solvers on a worker before its first point (so that a point's wall time
     is its run, not the worker's first imports)."""
@@ -172,12 +156,13 @@ def component_keys(case: Case) -> dict[str, tuple]:
     Returns
     -------
     dict
-        Component kind (``span``, ``approach``, ``pier``) → ``(component key, reduction
-        table)``; equal keys are one reduction, whichever structure needs it.
+        Component kind (``span``, ``approach``, ``pier``) → its cache key
+        (:func:`modaltsb.reduction.synthesis.component_key`, as ``build_structure`` uses
+        it); equal keys are one reduction, whichever structure needs it.
     """
+    from modaltsb.reduction.synthesis import component_key
     from modaltsb.structure.builder import build_layout
-
-    return {kind: (comp.key, case.reduction)
+    return {kind: component_key(comp, case.reduction)
             for kind, comp in build_layout(case).components.items()}
 
 
@@ -203,6 +188,7 @@ def reduce_into_cache(case: Case, kind: str, cache_folder: str) -> PointResult:
         ok with ``stored`` the entries computed (0 when it was there already), or failed.
     """
     from modaltsb.reduction.craig_bampton import reduce_component
+    from modaltsb.reduction.synthesis import component_key
     from modaltsb.structure.builder import build_layout
 
     t0 = time.perf_counter()
@@ -211,7 +197,7 @@ def reduce_into_cache(case: Case, kind: str, cache_folder: str) -> PointResult:
         with blas_threads():
             cache = CountingCache(cache_folder)
             comp = build_layout(case).components[kind]
-            key = (comp.key, case.reduction)
+            key = component_key(comp, case.reduction)
             if key not in cache:
                 cache[key] = reduce_component(comp, case.reduction)
     except Exception as exc:

@@ -22,12 +22,14 @@ class Compliance:
     """Compliance of the rail DOFs that the wheels touch, for one factorised S.
 
     For every physical DOF d (global key) reached by a wheel it keeps the DOF-to-DOF
-    compliance D[d, e] = R_d S⁻¹ R_eᵀ (R_d: the row of DOF d in q_s) and, when
-    ``keep_columns``, the column w_d = S⁻¹ R_dᵀ.  A DOF enters when a wheel first reaches
-    it, together with every DOF the wheels reach within the next ``ahead`` metres (one
-    multi-column solve per batch instead of one solve per DOF), and leaves once the last
-    wheel has passed.  With the contact coefficients C (B = C R, and C_h for
-    [B; B'; B'']) the step needs G = C_h D Cᵀ and S⁻¹ Bᵀ μ = Wᵀ Cᵀ μ only.
+    compliance D[d, e] = R_d S⁻¹ R_eᵀ (R_d: the row of DOF d in q_s).  A DOF enters when
+    a wheel first reaches it, together with every DOF the wheels reach within the next
+    ``ahead`` metres (one multi-column solve per batch instead of one solve per DOF), and
+    leaves once the last wheel has passed.  With the contact coefficients C (B = C R, and
+    C_h for [B; B'; B'']) the step needs G = C_h D Cᵀ from it.  The columns S⁻¹ R_dᵀ are
+    not kept: the stepper's second solve S⁻¹ (g − Bᵀ μ) costs less than applying them for
+    any number of right-hand sides (measured, docs/performance.md), and they would hold
+    n_s × 3 000 numbers under the default train.
 
     Parameters
     ----------
@@ -37,8 +39,6 @@ class Compliance:
         The contact reader of the structure.
     n_s : int
         Structural coordinates.
-    keep_columns : bool
-        Keep the columns w_d (needed by :meth:`apply`, for many right-hand sides).
     ahead : float
         Look-ahead of a batch of new DOFs [m].
     """
@@ -46,13 +46,11 @@ class Compliance:
     #: Compact the cache once this fraction of its slots is behind the train.
     compact_fraction = 1.0 / 3.0
 
-    def __init__(self, lu, reader: ContactReader, n_s: int, keep_columns: bool = True,
-                 ahead: float = 4.0) -> None:
+    def __init__(self, lu, reader: ContactReader, n_s: int, ahead: float = 4.0) -> None:
         self.lu, self.reader, self.n_s = lu, reader, n_s
         self.ahead = float(ahead)
         self.slot_of = -np.ones(reader.n_keys, dtype=int)     # slot of each key, -1: none
         self.keys = np.zeros(0, dtype=int)                     # key of each slot
-        self._Wt = np.zeros((64, n_s)) if keep_columns else None   # row j: w of slot j
         self._D = np.zeros((64, 64))
         self.R = sp.csc_matrix((n_s, 0))                       # column j: R_dᵀ of slot j
         self.n = 0
@@ -80,16 +78,10 @@ class Compliance:
             D = np.zeros((cap, cap))
             D[:base, :base] = self._D[:base, :base]
             self._D = D
-            if self._Wt is not None:
-                grown = np.zeros((cap, self.n_s))
-                grown[:base] = self._Wt[:base]
-                self._Wt = grown
         self.R = sp.hstack([self.R, R], format="csc")
         block = np.asarray(self.R.T @ W)                       # (n, m): R_i S⁻¹ R_jᵀ
         self._D[:n, base:n] = block
         self._D[base:n, :n] = block.T                          # S is symmetric
-        if self._Wt is not None:
-            self._Wt[base:n] = W.T
         self.slot_of[new] = base + np.arange(m)
         self.keys = np.concatenate([self.keys, new])
         self.n = n
@@ -172,16 +164,6 @@ class Compliance:
         out = out.reshape(n_g, 3, R, n_r)[self._group, :, self._rank]   # (n_r, 3, n_r)
         return out.transpose(1, 0, 2).reshape(3 * n_r, n_r)
 
-    def apply(self, cg: np.ndarray, mu: np.ndarray) -> np.ndarray:
-        """S⁻¹ Bᵀ μ = Wᵀ (Cᵀ μ) on the layout of the last :meth:`coefficients` call, shape
-        (n_s, n_col)."""
-        mp = np.concatenate([mu, np.zeros((1,) + mu.shape[1:], mu.dtype)])
-        c = np.einsum("grk,grc->gkc", cg[0], mp[self._member]).reshape(-1, mu.shape[1])
-        W = self._Wt[np.maximum(self._layout, 0)]   # absent DOFs carry zero coefficients
-        if np.iscomplexobj(c):
-            return W.T @ c.real + 1j * (W.T @ c.imag)
-        return W.T @ c
-
     def forget(self, x_min: float) -> None:
         """Drop the slots of nodes behind x_min [m] (every wheel has passed them).
 
@@ -196,8 +178,6 @@ class Compliance:
         idx = np.flatnonzero(keep)
         m = len(idx)
         self._D[:m, :m] = self._D[np.ix_(idx, idx)]
-        if self._Wt is not None:
-            self._Wt[:m] = self._Wt[idx]
         self.R = self.R[:, idx]
         self.slot_of[self.keys[~keep]] = -1
         if self._layout is not None:

@@ -130,10 +130,8 @@ def _eliminate(model, rows, comp: Compliance | None, S_s_lu, ops: SmallOps, g_s,
     mu, x_v = contact_solve(model, ops, G, p0, g_v)
     if comp is None:
         x_s = x0 - Z @ mu
-    elif mu.shape[1] <= 4:       # a second solve is cheaper than Wᵀ Cᵀ μ for few columns
+    else:                            # a second solve: cheaper than the cached columns
         x_s = S_s_lu.solve(g_s - rows.spread(mu))
-    else:
-        x_s = x0 - comp.apply(cg, mu)
     return x_s, x_v
 
 
@@ -220,7 +218,7 @@ def _integrate(model, excitation, dt, n_steps, scheme, record, record_every, pro
     _emit(model, record, 0.0, rows0, gam, irr0, u_s, v_s, a_s, u_v, v_v, a_v)
     # cached compliance columns for the physical rail DOFs (sparse structures); a modal
     # structure solves S_s⁻¹ Bᵀ directly (diagonal or small dense blocks)
-    comp = (Compliance(S_lu, model.reader, n_s, keep_columns=n_col > 4)
+    comp = (Compliance(S_lu, model.reader, n_s)
             if n_s and model.modal is None else None)
     steps = np.arange(1, n_steps + 1)
     stream = model.contacts(steps * dt - af * dt)            # rows at t_{n+1-α_f}

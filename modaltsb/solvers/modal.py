@@ -146,7 +146,7 @@ class _StaticCompliance(Compliance):
     and the residual H = B K⁻¹ Bᵀ − (B Φ) Λ⁻¹ (B Φ)ᵀ of the contact inputs."""
 
     def __init__(self, K, reader, lam: np.ndarray) -> None:
-        super().__init__(factorize(K), reader, K.shape[0], keep_columns=False)
+        super().__init__(factorize(K), reader, K.shape[0])
         self.inv_lam = 1.0 / lam
 
     def residual(self, rows: "_Rows") -> tuple[np.ndarray, np.ndarray]:

@@ -418,6 +418,7 @@ def expected_maximum(t, mean, var, var_dot, cov, lambda1, method: str = "vanmarc
 
 #: Elements × times evaluated at once by :func:`expected_maximum`.
 _PEAK_CHUNK = 2**21
+_SQRT_2PI = math.sqrt(2 * math.pi)
 
 
 def _expected_maximum(t, mu, var, var_dot, cov, lam1, method, n_levels, max_level):
@@ -444,22 +445,40 @@ def _expected_maximum(t, mu, var, var_dot, cov, lam1, method, n_levels, max_leve
         w[1:] += dt / 2
     W = np.where(active, w, 0.0)
     levels = np.linspace(0.0, max_level, n_levels)
-    exceed = np.empty((len(b0), n_levels))
+    exceed = np.zeros((len(b0), n_levels))
+    # the level-independent parts of Rice's rate (_crossing_rate), formed once: with
+    # r = (b ∓ μ)/σ, m = ±μ̇ + ρ σ̇ r and s = σ̇ √(1 − ρ²), ν = φ(r)/σ [s φ(m/s) + m Φ(m/s)]
+    inv_sig = 1.0 / sig
+    mus = mu * inv_sig
+    s = sd * np.sqrt(np.clip(1.0 - rho * rho, 0.0, 1.0))
+    pos = s > 0
+    inv_s = np.where(pos, 1.0 / np.where(pos, s, 1.0), 0.0)
+    s_phi = s / _SQRT_2PI
+    c_r = rho * sd
+    amp = inv_sig / _SQRT_2PI
+    k_q = math.sqrt(math.pi / 2) * qe
     for j, rl in enumerate(levels):
-        b = (b0 + rl * s_max)[:, None]
+        bs = (b0 + rl * s_max)[:, None] * inv_sig
         total = np.zeros_like(sig)
         for sgn in (1.0, -1.0):               # +b up-crossings, −b down-crossings
-            nu, r = _crossing_rate(b, sgn * mu, sgn * mu_dot, sig, sd, rho)
+            r = bs - sgn * mus
+            m = sgn * mu_dot + c_r * r
+            z = m * inv_s
+            part = np.where(pos, s_phi * np.exp(-0.5 * z * z) + m * ndtr(z),
+                            np.maximum(m, 0.0))
+            nu = np.exp(-0.5 * r * r) * amp * part
             if method == "vanmarcke":
                 r = np.maximum(r, 1e-9)
-                nu = nu * (-np.expm1(-math.sqrt(math.pi / 2) * qe * r)) / (-np.expm1(-0.5 * r * r))
+                nu = nu * (-np.expm1(-k_q * r)) / (-np.expm1(-0.5 * r * r))
             total += nu
         Lam = np.sum(W * total, axis=-1)
         # P(|y(t)| ≤ b) per instant; A(b) = its value at t = 0.  max ≤ b implies |y(t)| ≤ b
         # at every instant, which bounds the Poisson law where a short record holds few
         # crossings
-        inside = np.where(active, ndtr((b - mu) / sig) - ndtr((-b - mu) / sig), 1.0)
+        inside = np.where(active, ndtr(bs - mus) - ndtr(-bs - mus), 1.0)
         exceed[:, j] = 1.0 - np.minimum(inside[:, 0] * np.exp(-Lam), np.min(inside, axis=-1))
+        if not exceed[:, j].any():            # 0 to the last bit: so is every higher level
+            break
     peak = b0 + s_max * np.trapezoid(exceed, levels, axis=-1)
     peak = np.where(s_max > 0, peak, b0)
     return np.where(bad, np.nan, peak)

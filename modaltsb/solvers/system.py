@@ -439,8 +439,8 @@ class SmallOps:
         -------
         ndarray (n_r, n_col)
         """
-        if self.blocks is None:
-            return self.Q @ X
+        if self.blocks is None or X.ndim == 1 or X.shape[1] <= 4:
+            return self.Q @ X                    # a few columns: one dense product is faster
         rows, cols, vals = self.blocks
         Xp = np.concatenate([X, np.zeros((1,) + X.shape[1:], X.dtype)])
         out = np.empty((self.Q.shape[0] + 1,) + X.shape[1:], np.result_type(X, vals))

@@ -95,7 +95,9 @@ WARM = {"hslm-modal"}
 #: key: (description, overrides, target seconds, target MB or None, fraction of the
 #: crossing run when not --full; 0: always whole)
 TARGETS = {
-    "deterministic": ("default deterministic (README main job)", {}, 60.0, 2048.0, 0.25),
+    # whole: the compliance under the train at the start and its batches along the
+    # crossing make a 25 % extrapolation read 115 s for a 90 s run
+    "deterministic": ("default deterministic (README main job)", {}, 60.0, 2048.0, 0.0),
     "deterministic-cb": ("default deterministic, Craig-Bampton 200 Hz + enrichment",
                          {"reduction.method": "craig_bampton"}, 60.0, 2048.0, 0.02),
     "pem": ("default PEM, exact FE", {**EXACT, "analysis.method": "pem"}, 900.0, 4096.0,

@@ -231,8 +231,10 @@ def plots_module():
     return plots
 
 
-def parser(doc: str) -> argparse.ArgumentParser:
-    """The command line of a study: ``--full``, ``-o DIR`` and ``--set KEY=VALUE``."""
+def parser(doc: str, sweep: bool = False) -> argparse.ArgumentParser:
+    """The command line of a study: ``--full``, ``-o DIR`` and ``--set KEY=VALUE``; with
+    ``sweep`` (the studies that run through ``modaltsb.sweep``) also ``--folder DIR`` and
+    ``--workers N``."""
     p = argparse.ArgumentParser(description=doc.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--full", action="store_true",
@@ -241,6 +243,10 @@ def parser(doc: str) -> argparse.ArgumentParser:
     p.add_argument("--set", dest="overrides", action="append", default=[],
                    metavar="KEY=VALUE", help="override a case key (repeatable), after the "
                                              "study's own")
+    if sweep:
+        p.add_argument("--folder", help="sweep folder: a file per finished point; rerunning "
+                                        "with it resumes (default: a temporary folder)")
+        p.add_argument("--workers", type=int, help="worker processes (default: the cores)")
     return p
 
 

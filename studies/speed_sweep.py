@@ -182,10 +182,4 @@ def _readme(out, ds, verdict_rows, speeds, full, warns):
 
 
 if __name__ == "__main__":
-    p = _study.parser(__doc__)
-    p.add_argument("--folder", help="sweep folder: a file per finished point; rerunning "
-                                    "with it resumes (default: a temporary folder)")
-    p.add_argument("--workers", type=int, help="worker processes (default: the cores)")
-    args = p.parse_args()
-    main(full=args.full, outdir=args.outdir, overrides=args.overrides, folder=args.folder,
-         workers=args.workers)
+    main(**vars(_study.parser(__doc__, sweep=True).parse_args()))

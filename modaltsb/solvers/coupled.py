@@ -47,12 +47,14 @@ from modaltsb.solvers.system import (
     Excitation,
     SmallOps,
     StepRecord,
+    axpy,
     check_finite,
     contact_solve,
     irregularity,
     is_complex,
     lu_solve,
     predict,
+    predictor_coefficients,
     rail_force,
     small_ops,
     step_irregularity,
@@ -220,6 +222,12 @@ def _integrate(model, excitation, dt, n_steps, scheme, record, record_every, pro
     # structure solves S_s⁻¹ Bᵀ directly (diagonal or small dense blocks)
     comp = (Compliance(S_lu, model.reader, n_s)
             if n_s and model.modal is None else None)
+    # Newmark (α_f = 0): the structural predictors and correctors update u and v in place
+    # (BLAS axpy), so the arrays of a StepRecord are valid during the record callback only
+    in_place = af == 0 and n_s > 0
+    if in_place:
+        u_s, v_s = np.array(u_s, dtype, order="C"), np.array(v_s, dtype, order="C")
+    c_uv, c_ua, c_va = predictor_coefficients(dt, scheme)
     steps = np.arange(1, n_steps + 1)
     stream = model.contacts(steps * dt - af * dt)            # rows at t_{n+1-α_f}
     kept = steps[steps % record_every == 0]
@@ -228,12 +236,24 @@ def _integrate(model, excitation, dt, n_steps, scheme, record, record_every, pro
         t1 = n * dt
         rows = next(stream)
         irr = step_irregularity(model, excitation, t1, dt, af)
-        up_s, vp_s, uw_s, vw_s = predict(u_s, v_s, a_s, dt, scheme)
+        if in_place:                 # u, v become the predictors: no state-sized temporaries
+            axpy(c_uv, v_s, u_s)
+            axpy(c_ua, a_s, u_s)
+            axpy(c_va, a_s, v_s)
+            up_s = uw_s = u_s
+            vp_s = vw_s = v_s
+        else:
+            up_s, vp_s, uw_s, vw_s = predict(u_s, v_s, a_s, dt, scheme)
         up_v, vp_v, uw_v, vw_v = predict(u_v, v_v, a_v, dt, scheme)
         g_s, g_v = _residual(model, rows, gam, irr, 1.0, 1.0, am, uw_s, vw_s, a_s, uw_v, vw_v,
                              a_v)
         a1_s, a1_v = _eliminate(model, rows, comp, S_lu, ops, g_s, g_v)
-        u_s, v_s = up_s + beta * dt * dt * a1_s, vp_s + gamma_n * dt * a1_s
+        if in_place:
+            axpy(beta * dt * dt, a1_s, up_s)
+            axpy(gamma_n * dt, a1_s, vp_s)
+            u_s, v_s = up_s, vp_s
+        else:
+            u_s, v_s = up_s + beta * dt * dt * a1_s, vp_s + gamma_n * dt * a1_s
         u_v, v_v = up_v + beta * dt * dt * a1_v, vp_v + gamma_n * dt * a1_v
         a_s, a_v = a1_s, a1_v
         check_finite(model, n, t1, a_s, a_v)

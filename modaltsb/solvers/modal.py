@@ -52,7 +52,7 @@ from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.linalg.blas import daxpy, dgemm
+from scipy.linalg.blas import dgemm
 
 from modaltsb.errors import SolverError
 from modaltsb.solvers.compliance import Compliance
@@ -73,6 +73,7 @@ from modaltsb.solvers.system import (
     total_inputs,
     vehicle_terms,
 )
+from modaltsb.solvers.system import axpy as _axpy
 
 __all__ = ["is_diagonal_modal", "integrate_modal"]
 
@@ -97,12 +98,6 @@ def _blas_ok(*arrays) -> bool:
     return all(a.dtype == np.float64 and a.flags.c_contiguous for a in arrays)
 
 
-def _axpy(alpha: float, x: np.ndarray, y: np.ndarray) -> None:
-    """y += α x in place, in one pass (BLAS for real C-ordered arrays)."""
-    if _blas_ok(x, y):
-        daxpy(x.reshape(-1), y.reshape(-1), a=alpha)
-    else:
-        y += alpha * x
 
 
 def _gemm_acc(Z: np.ndarray, f: np.ndarray, h: np.ndarray) -> None:

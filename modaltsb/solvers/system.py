@@ -18,6 +18,7 @@ from typing import Callable
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
+from scipy.linalg.blas import daxpy, zaxpy
 
 from modaltsb.errors import SolverError
 from modaltsb.interaction.contact import ContactReader, ContactRows
@@ -25,7 +26,7 @@ from modaltsb.solvers.newmark import Scheme
 
 __all__ = ["CoupledModel", "Excitation", "StepRecord", "SmallOps", "small_ops",
            "contact_solve", "lu_solve", "irregularity", "step_irregularity",
-           "total_inputs", "predict", "predictor_coefficients", "check_finite",
+           "total_inputs", "axpy", "predict", "predictor_coefficients", "check_finite",
            "rail_force", "vehicle_terms", "weighted", "is_complex"]
 
 
@@ -269,6 +270,25 @@ def predictor_coefficients(dt: float, scheme: Scheme) -> tuple[float, float, flo
         c_uv [s], c_ua [s²], c_va [s].
     """
     return dt, dt * dt * (0.5 - scheme.beta), dt * (1 - scheme.gamma)
+
+
+def axpy(alpha: float, x: np.ndarray, y: np.ndarray) -> None:
+    """y += α x in place, in one pass (BLAS for C-ordered float64 or complex128 arrays of
+    one dtype), without a temporary of the size of x.
+
+    Parameters
+    ----------
+    alpha : float
+        Real factor.
+    x, y : ndarray
+        Same shape; y is updated.
+    """
+    if (x.dtype == y.dtype and x.flags.c_contiguous and y.flags.c_contiguous
+            and x.dtype in (np.float64, np.complex128)):
+        f = daxpy if x.dtype == np.float64 else zaxpy
+        f(x.reshape(-1), y.reshape(-1), a=alpha)
+    else:
+        y += alpha * x
 
 
 def predict(u, v, a, dt: float, scheme: Scheme):

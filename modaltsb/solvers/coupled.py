@@ -41,6 +41,7 @@ import scipy.sparse as sp
 
 from modaltsb.solvers.compliance import Compliance
 from modaltsb.solvers.factor import factorize
+from modaltsb.solvers.mirror import excitation_parity
 from modaltsb.solvers.newmark import Scheme
 from modaltsb.solvers.system import (
     CoupledModel,
@@ -198,11 +199,14 @@ def _integrate(model, excitation, dt, n_steps, scheme, record, record_every, pro
     n_s, n_v = model.n_s, model.n_v
     rows0 = model.contact(0.0)
     irr0 = irregularity(model, excitation, 0.0)
-    # static equilibrium at t = 0 (no velocity, no convective terms)
+    # static equilibrium at t = 0 (no velocity, no convective terms); columns of one
+    # mirror parity are solved on that half of the structure (modaltsb.solvers.mirror)
+    parity = excitation_parity(model, excitation)
     if n_s:
-        K_lu = factorize(model.K_s)
-        M_lu = factorize(model.M_s)
-        S_lu = factorize(_combine(cm, model.M_s, cc, model.C_s, ck, model.K_s))
+        fac = factorize if not parity else (lambda A: model.mirror.factor(A, parity))
+        K_lu = fac(model.K_s)
+        M_lu = fac(model.M_s)
+        S_lu = fac(_combine(cm, model.M_s, cc, model.C_s, ck, model.K_s))
     else:
         K_lu = M_lu = S_lu = None
     zeros_s = np.zeros((n_s, n_col), dtype)

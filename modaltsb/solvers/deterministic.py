@@ -31,6 +31,7 @@ from modaltsb.reduction.synthesis import Structure, build_structure
 from modaltsb.reduction.system_modes import system_modes, system_modes_key
 from modaltsb.results import global_attrs
 from modaltsb.solvers.coupled import integrate
+from modaltsb.solvers.mirror import model_mirror
 from modaltsb.solvers.moving_load import integrate_loads, is_moving_load
 from modaltsb.solvers.newmark import Scheme
 from modaltsb.solvers.system import CoupledModel, Excitation, StepRecord
@@ -259,6 +260,11 @@ def setup(case: Case, cache: MutableMapping | None = None,
                    for k, o in outputs.items()}
     i_veh, i_axle = np.concatenate(i_veh), np.concatenate(i_axle)
     ax_in = np.array(ax_in)
+    if S is not None and modal is None:   # the half-size solves of a symmetric model
+        labels = [lab for b in blocks for lab in b.labels]
+        check_t = np.linspace(0.0, n_steps * dt, 5)
+        model = dataclasses.replace(model, mirror=model_mirror(
+            model, labels, i_veh, i_axle, i_side, i_dir, S, check_t))
     v_off = np.cumsum([0] + [b.n_q for b in blocks])
     lateral = -np.ones(len(i_dir), dtype=int)
     for i in range(len(i_dir)):
@@ -549,7 +555,9 @@ def run_deterministic(case: Case, cache: MutableMapping | None = None,
         rec = _moving_load_record(rs0, np.ones(1), progress)
     else:
         rec = _Recorder(rs0)
-        integrate(rs0.model, Excitation(np.ones(1), irregularity), rs0.dt, rs0.n_steps,
+        # the train's weight on perfect track is mirror-symmetric (parity +1)
+        parity = 1 if irregularity is None else 0
+        integrate(rs0.model, Excitation(np.ones(1), irregularity, parity), rs0.dt, rs0.n_steps,
                   rs0.scheme, rec, progress=progress)
     ds = response_dataset(rs0, rec)
     _warnings(ds, rs0)

@@ -136,6 +136,41 @@ def _pseudo_irregularity(rsr: RandomSetup, cols: np.ndarray, with_mean: bool):
     return irregularity
 
 
+def _parity_blocks(rsr: RandomSetup, cols: np.ndarray, B: int) -> tuple[list, list]:
+    """The pseudo columns in blocks of at most B that each keep one mirror parity.
+
+    On a mirror-symmetric model (:mod:`modaltsb.solvers.mirror`) every component's rail
+    map T[:, c] is symmetric (vertical, gauge: +1) or antisymmetric (alignment, cross
+    level: −1), so its columns are solved on half the structure.  The columns are grouped
+    by parity, the group of the mean's parity first (the mean, in block 0, is the train's
+    weight, +1, unless a measured profile is its irregularity: 0), and each group is cut
+    into blocks.  Without a mirror there is one group of parity 0.
+
+    Returns
+    -------
+    blocks : list of ndarray (b, 2)
+        (component, wavenumber) per column of each block.
+    parities : list of int
+        The parity of each block (Excitation.parity).
+    """
+    mirror = rsr.run.model.mirror
+    if mirror is None or not len(cols):
+        return [cols[s:s + B] for s in range(0, len(cols), B)] or [cols], \
+            [0] * max(1, -(-len(cols) // B))
+    of = np.array([mirror.parity(rsr.T[:, c]) for c in cols[:, 0]])
+    mean = 1 if rsr.mean_irregularity is None else 0
+    order = [mean] + [p for p in (1, -1, 0) if p != mean]
+    blocks, parities = [], []
+    for p in order:
+        group = cols[of == p]
+        for s in range(0, len(group), B):
+            blocks.append(group[s:s + B])
+            parities.append(p)
+    if parities[0] != mean:          # the mean's block holds another parity's columns
+        parities[0] = 0
+    return blocks, parities
+
+
 #: The cross sums of the Q/P pair kept besides each force's own sums (PairSums names).
 _PAIR_SUMS = ("xy", "dxdy", "xdy", "ydx")
 
@@ -329,7 +364,7 @@ def pseudo_moments(rsr: RandomSetup, outputs: Callable = standard_outputs,
     B = block_columns or columns_per_block(run)
     B = columns_for_workers(len(cols), max(1, int(B)), workers)
     n_t = run.n_steps + 1
-    blocks = [cols[s:s + B] for s in range(0, len(cols), B)] or [cols]
+    blocks, parities = _parity_blocks(rsr, cols, B)
 
     def one_block(i: int, step) -> _Totals:
         block, with_mean = blocks[i], i == 0
@@ -338,8 +373,8 @@ def pseudo_moments(rsr: RandomSetup, outputs: Callable = standard_outputs,
         if with_mean:
             gamma[0] = 1.0
         rec = _BlockRecorder(rsr, part, block, with_mean, outputs)
-        integrate(run.model, Excitation(gamma, _pseudo_irregularity(rsr, block, with_mean)),
-                  run.dt, run.n_steps, run.scheme, rec, progress=step)
+        exc = Excitation(gamma, _pseudo_irregularity(rsr, block, with_mean), parities[i])
+        integrate(run.model, exc, run.dt, run.n_steps, run.scheme, rec, progress=step)
         rec.finish()
         return part
 

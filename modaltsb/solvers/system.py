@@ -54,6 +54,10 @@ class CoupledModel:
     modal : ModalStructure or None
         When given, q_s are the system-modal coordinates η (q = Φ η) and M_s, C_s, K_s
         are the modal matrices.
+    mirror : Mirror or None
+        The reflection y → −y when every part of the model is mirror-symmetric
+        (:func:`modaltsb.solvers.mirror.model_mirror`): columns of one parity are then
+        solved on half the structure.
     """
 
     M_s: object
@@ -79,6 +83,7 @@ class CoupledModel:
     speed: float
     reader: ContactReader | None
     modal: object = None
+    mirror: object = None
 
     @property
     def n_s(self) -> int:
@@ -145,10 +150,17 @@ class Excitation:
     irregularity : callable or None
         ``irregularity(x) -> (r, dr/dx, d²r/dx²)``, each (n_r, n_col), the rail irregularity
         at the inputs' positions x (n_r,) [m, -, m-1]; None for perfect track.
+    parity : int
+        +1 when every column is mirror-symmetric about the track centreline (the train's
+        weight, vertical profile, gauge), −1 when every column is antisymmetric (alignment,
+        cross level), 0 for neither or unknown.  On a model with a ``mirror`` a column of
+        parity ±1 is solved on that half of the structure (checked before the run:
+        :func:`modaltsb.solvers.mirror.excitation_parity`).
     """
 
     gravity: np.ndarray
     irregularity: Callable | None = None
+    parity: int = 0
 
     @property
     def n_col(self) -> int:

@@ -29,7 +29,9 @@ physical DOF d its column S_s⁻¹ R_dᵀ (R_d: the row of DOF d in q_s) and the
 compliance R_d S_s⁻¹ R_eᵀ, computed once when a wheel first reaches the DOF and dropped once
 the last wheel has passed, so no factorisation happens inside the time loop.  The static equilibrium
 of the train at t = 0 starts the run (convective terms off), and a_0 follows from the
-equation of motion at t = 0.
+equation of motion at t = 0.  On a model symmetric about the track centreline
+(``model.mirror``) columns of one parity (``excitation.parity``) are solved with the factor
+of that half of S_s (:mod:`modaltsb.solvers.mirror`).
 """
 
 from __future__ import annotations

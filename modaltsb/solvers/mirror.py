@@ -74,12 +74,35 @@ class SignedPermutation:
         return sp.csr_matrix((self.sign, (np.arange(n), self.index)), shape=(n, n))
 
     def apply(self, x: np.ndarray) -> np.ndarray:
-        """R x along the first axis."""
+        """R x along the first axis.
+
+        Parameters
+        ----------
+        x : ndarray (n, ...)
+            Vector or columns.
+
+        Returns
+        -------
+        ndarray
+            R x, of x's shape.
+        """
         x = np.asarray(x)
         return self.sign.reshape((-1,) + (1,) * (x.ndim - 1)) * x[self.index]
 
     def basis(self, parity: int) -> sp.csr_matrix:
-        """Orthonormal basis of the subspace R u = parity · u, shape (n, n_p)."""
+        """Orthonormal basis of the subspace R u = parity · u.
+
+        Parameters
+        ----------
+        parity : {1, -1}
+            The subspace.
+
+        Returns
+        -------
+        scipy.sparse.csr_matrix (n, n_p)
+            P_p: a column (e_i + parity s_i e_m(i))/√2 per pair, e_i per DOF with
+            m(i) = i and s_i = parity.
+        """
         i = np.arange(self.n)
         pair = self.index > i
         own = (self.index == i) & (self.sign == parity)
@@ -244,11 +267,36 @@ class Mirror:
     inputs: SignedPermutation
 
     def parity(self, r: np.ndarray, tol: float = TOLERANCE) -> int:
-        """+1 if R r = r, −1 if R r = −r (on the inputs, along the first axis), else 0."""
+        """The parity of values at the rail inputs (:func:`parity_of` with the inputs' map).
+
+        Parameters
+        ----------
+        r : ndarray (n_r, ...)
+            Values at the inputs.
+        tol : float
+            Relative tolerance.
+
+        Returns
+        -------
+        int
+            +1, −1, or 0 for neither.
+        """
         return parity_of(self.inputs, r, tol)
 
     def factor(self, A, parity: int) -> HalfFactor:
-        """The half factor of A for columns of ``parity``."""
+        """The half factor of a structural matrix for columns of one parity.
+
+        Parameters
+        ----------
+        A : scipy.sparse matrix (n_s, n_s)
+            A matrix invariant under the structure's reflection (K, M or S).
+        parity : {1, -1}
+            The columns' parity.
+
+        Returns
+        -------
+        HalfFactor
+        """
         return HalfFactor(A, self.structure, parity)
 
 
@@ -308,7 +356,22 @@ def model_mirror(model, vehicle_labels, input_vehicle, input_axle, input_side,
 
 
 def parity_of(perm: SignedPermutation, x: np.ndarray, tol: float = TOLERANCE) -> int:
-    """+1 if R x = x, −1 if R x = −x (along the first axis; +1 for x = 0), else 0."""
+    """The parity of x under a signed permutation.
+
+    Parameters
+    ----------
+    perm : SignedPermutation
+        The map R.
+    x : ndarray (n, ...)
+        Vector or columns, mapped along the first axis.
+    tol : float
+        Relative tolerance of R x = ±x (to max |x|).
+
+    Returns
+    -------
+    int
+        +1 if R x = x (also for x = 0), −1 if R x = −x, else 0.
+    """
     x = np.asarray(x)
     scale = float(np.abs(x).max()) if x.size else 0.0
     if scale == 0.0:

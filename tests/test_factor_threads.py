@@ -68,3 +68,15 @@ def test_workers_zero_means_the_cores_on_linux():
     assert resolve_workers(3) == 3
     expected = machine_cores() if sys.platform.startswith("linux") else 1
     assert default_workers() == expected == resolve_workers(0)
+
+
+def test_spmm_applies_a_real_sparse_matrix_to_complex_columns_exactly():
+    """spmm (complex columns read as real ones) equals SciPy's upcast product, for 1-D,
+    2-D and non-contiguous operands, and passes real operands through."""
+    from modaltsb.solvers.system import spmm
+    rng = np.random.default_rng(5)
+    A = sp.random(40, 30, density=0.2, random_state=rng, format="csr")
+    X = rng.standard_normal((30, 7)) + 1j * rng.standard_normal((30, 7))
+    for x in (X, X[:, 0], X[:, ::2], np.asfortranarray(X)):
+        assert np.array_equal(spmm(A, x), A @ x)
+    assert np.array_equal(spmm(A, X.real), A @ X.real)

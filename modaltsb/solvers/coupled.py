@@ -60,6 +60,7 @@ from modaltsb.solvers.system import (
     predictor_coefficients,
     rail_force,
     small_ops,
+    spmm,
     step_irregularity,
     total_inputs,
     vehicle_terms,
@@ -108,7 +109,7 @@ def _residual(model, rows, gamma, irr, wu, wv, wa, u_s, v_s, a_s, u_v, v_v, a_v)
     if model.n_s:
         g_s = rows.spread(F_r) - weighted(wv, model.C_s, v_s) - weighted(wu, model.K_s, u_s)
         if wa:
-            g_s = g_s - wa * (model.M_s @ a_s)
+            g_s = g_s - wa * spmm(model.M_s, a_s)
     else:
         g_s = np.zeros((0, len(gamma)))
     return g_s, g_v

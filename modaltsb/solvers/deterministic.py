@@ -34,7 +34,7 @@ from modaltsb.solvers.coupled import integrate
 from modaltsb.solvers.mirror import model_mirror
 from modaltsb.solvers.moving_load import integrate_loads, is_moving_load
 from modaltsb.solvers.newmark import Scheme
-from modaltsb.solvers.system import CoupledModel, Excitation, StepRecord
+from modaltsb.solvers.system import CoupledModel, Excitation, StepRecord, spmm
 from modaltsb.vehicle.stability import check_speed
 from modaltsb.vehicle.train import VehicleBlock, build_train
 
@@ -314,8 +314,8 @@ def standard_outputs(rs: RunSetup, rec: StepRecord) -> dict[str, np.ndarray]:
         ``offload_factor`` are formed from these by the caller (they are not linear).
     """
     A_u, _, A_a, _ = rs.output_stack
-    U = None if A_u is None else A_u @ rec.u_s      # one pass over each structural state
-    Acc = None if A_a is None else A_a @ rec.a_s
+    U = None if A_u is None else spmm(A_u, rec.u_s)      # one pass over each state
+    Acc = None if A_a is None else spmm(A_a, rec.a_s)
     out = structural_outputs(rs, U, Acc)
     out.update(_contact_outputs(rs, rec))
     return out

@@ -35,6 +35,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from modaltsb.solvers.factor import Factor, factorize
+from modaltsb.solvers.system import spmm
 
 __all__ = ["SignedPermutation", "Mirror", "HalfFactor", "structure_mirror",
            "vehicle_mirror", "input_mirror", "model_mirror", "excitation_parity", "parity_of"]
@@ -248,8 +249,8 @@ class HalfFactor(Factor):
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         b = np.asarray(b)
-        y = self.half.solve(self.Pt @ b.reshape(self.n, -1))
-        return np.asarray(self.P @ y).reshape(b.shape)
+        y = self.half.solve(spmm(self.Pt, b.reshape(self.n, -1)))
+        return spmm(self.P, y).reshape(b.shape)
 
 
 @dataclass(frozen=True, eq=False)

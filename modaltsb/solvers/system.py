@@ -27,7 +27,7 @@ from modaltsb.solvers.newmark import Scheme
 __all__ = ["CoupledModel", "Excitation", "StepRecord", "SmallOps", "small_ops",
            "contact_solve", "lu_solve", "irregularity", "step_irregularity",
            "total_inputs", "axpy", "predict", "predictor_coefficients", "check_finite",
-           "rail_force", "vehicle_terms", "weighted", "is_complex"]
+           "rail_force", "vehicle_terms", "weighted", "spmm", "is_complex"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -418,6 +418,33 @@ def vehicle_terms(model, gamma, ra, rv, re, ru, wa, wv, wu, a_v, v_v, u_v):
     return np.outer(model.f_r, gamma) - rho, g_v
 
 
+def spmm(A, x: np.ndarray) -> np.ndarray:
+    """A x, with a complex x applied to a real sparse A as real columns.
+
+    SciPy upcasts a real sparse matrix to complex (a copy of its entries) for a complex
+    operand; reading the C-ordered complex columns as interleaved real ones (``view``)
+    gives the same product with the real kernel: 45 → 31 ms for K (190 616 entries) times
+    200 complex columns, measured (docs/performance.md).
+
+    Parameters
+    ----------
+    A : sparse or dense matrix (m, n)
+        Operator.
+    x : ndarray (n,) or (n, k)
+        Operand, real or complex.
+
+    Returns
+    -------
+    ndarray (m,) or (m, k)
+        A x.
+    """
+    if sp.issparse(A) and A.dtype.kind != "c" and x.dtype == np.complex128:
+        x2 = np.ascontiguousarray(x.reshape(x.shape[0], -1))
+        y = np.ascontiguousarray(A @ x2.view(np.float64)).view(np.complex128)
+        return y.reshape((A.shape[0],) + x.shape[1:])
+    return A @ x
+
+
 def weighted(w: float, A, x: np.ndarray):
     """w A x, or 0 without forming A x when w = 0.
 
@@ -435,7 +462,7 @@ def weighted(w: float, A, x: np.ndarray):
     ndarray or float
         w A x, or 0.0.
     """
-    return w * (A @ x) if w else 0.0
+    return w * spmm(A, x) if w else 0.0
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,7 @@
     python benchmarks/performance.py [--only KEY ...] [--repeat N] [--full]
 
 KEY: deterministic, deterministic-cb, pem, monte-carlo, two-span-pem, two-span-pem-modal,
-hslm, hslm-modal, scaling-cars, scaling-wavenumbers.
+hslm, hslm-modal, scaling-cars, scaling-wavenumbers, flops.
 
 Every run happens in a fresh child process, so that its peak memory (``ru_maxrss`` of the
 child, from the OS) is its own; wall times are medians over ``--repeat`` runs.  Without
@@ -11,7 +11,9 @@ child, from the OS) is its own; wall times are medians over ``--repeat`` runs.  
 short stretch of the crossing (``analysis.duration``) and the printed time is the setup
 plus the measured cost per step times the steps of the whole crossing, marked
 ``(extrapolated)``; with ``--full`` they run whole.  The dgemm rate of this machine (one
-thread, n = 2000) is measured in the same run and printed first.
+thread, n = 2000) is measured in the same run and printed first; ``flops`` prints the flop
+rates of the time loop's kernels (the structural solves with 400 columns, whole and on
+each mirror half, and K times 200 complex columns) against it.
 
 The numbers are this 2-core machine's; see docs/performance.md for the measured tables.
 """
@@ -60,6 +62,50 @@ with threadpool_limits(1, "blas"):
     a @ b
     t = time.perf_counter(); a @ b; dt = time.perf_counter() - t
 print(2 * 2000**3 / dt / 1e9)
+"""
+
+#: The time loop's kernels on the default FE model, one thread: flops counted, time
+#: measured.  The solve's flops are 4 nnz(L) per column (forward and back substitution),
+#: with nnz(L) of SuperLU's symmetric-mode factor on a minimum-degree ordering of A + Aᵀ (a
+#: proxy: cholespy does not report its own fill); a product K x costs 2 nnz(K) per column.
+_FLOPS = r"""
+import json, time, numpy as np, scipy.sparse.linalg as spla
+from threadpoolctl import threadpool_limits
+import modaltsb
+from modaltsb.reduction.synthesis import build_structure
+from modaltsb.solvers.factor import factorize
+from modaltsb.solvers.mirror import HalfFactor, structure_mirror
+from modaltsb.solvers.system import spmm
+case = modaltsb.load_case()
+S = build_structure(case)
+dt = 5e-4
+A = (S.M + 0.5 * dt * S.C + 0.25 * dt * dt * S.K).tocsc()
+m = structure_mirror(S)
+def nnz_L(B):
+    lu = spla.splu(B.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                   options={"SymmetricMode": True})
+    return int(lu.L.nnz)
+def best(f, r=3):
+    f(); ts = []
+    for _ in range(r):
+        t = time.perf_counter(); f(); ts.append(time.perf_counter() - t)
+    return min(ts)
+k = 400
+rng = np.random.default_rng(0)
+b = rng.standard_normal((S.n_dofs, k))
+out = {}
+with threadpool_limits(1, "blas"):
+    for label, fac, L in (("whole", factorize(A), nnz_L(A)), ("half+", HalfFactor(A, m, 1),
+                          None), ("half-", HalfFactor(A, m, -1), None)):
+        if L is None:
+            P = m.basis(1 if label == "half+" else -1)
+            L = nnz_L(P.T @ A @ P)
+        t = best(lambda: fac.solve(b))
+        out[label] = {"nnz_L": L, "solve_s": t, "gflops": 4 * L * k / t / 1e9}
+    xc = b[:, :k // 2] + 1j * b[:, k // 2:]
+    t = best(lambda: spmm(S.K, xc))
+    out["K x"] = {"nnz": int(S.K.nnz), "s": t, "gflops": 2 * S.K.nnz * k / t / 1e9}
+print(json.dumps(out))
 """
 
 #: The default case's random runs on the exact FE model.
@@ -212,7 +258,8 @@ def main(only=None, repeat: int = 1, full: bool = False) -> list[dict]:
     """Measure the targets and print one line each; returns the rows."""
     out = subprocess.run([sys.executable, "-c", _DGEMM], capture_output=True, text=True,
                          check=True)
-    print(f"dgemm, one thread, n = 2000: {float(out.stdout):.1f} Gflop/s", flush=True)
+    dgemm = float(out.stdout)
+    print(f"dgemm, one thread, n = 2000: {dgemm:.1f} Gflop/s", flush=True)
     print(f"{'target':56s} {'target':>9s} {'measured':>12s} {'ratio':>6s}  peak MB  notes",
           flush=True)
     rows = []
@@ -237,6 +284,21 @@ def main(only=None, repeat: int = 1, full: bool = False) -> list[dict]:
               f"{'met' if ok else 'NOT met'} {note} "
               f"[{time.perf_counter() - t0:.0f} s]", flush=True)
         rows.append(row)
+    if not only or "flops" in only:
+        out = subprocess.run([sys.executable, "-c", _FLOPS], capture_output=True, text=True)
+        if out.returncode:
+            print(f"{'flop rates of the time loop':56s} failed: "
+                  f"{out.stderr.strip().splitlines()[-1]}", flush=True)
+        else:
+            k = json.loads(out.stdout.strip().splitlines()[-1])
+            parts = [f"{n} solve {v['gflops']:.1f} Gflop/s ({100 * v['gflops'] / dgemm:.0f} %"
+                     f" of dgemm; nnz(L) {v['nnz_L']}, {1e3 * v['solve_s'] / 400:.3f} ms/col)"
+                     for n, v in k.items() if "nnz_L" in v]
+            v = k["K x"]
+            parts.append(f"K x {v['gflops']:.1f} Gflop/s ({100 * v['gflops'] / dgemm:.0f} %)")
+            print(f"{'flop rates of the time loop, 400 columns':56s} " + "; ".join(parts),
+                  flush=True)
+            rows.append({"name": "flops", **k})
     for name in SCALING:
         if only and name not in only:
             continue
@@ -256,7 +318,7 @@ def main(only=None, repeat: int = 1, full: bool = False) -> list[dict]:
 
 if __name__ == "__main__":
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--only", nargs="*", choices=list(TARGETS) + list(SCALING),
+    p.add_argument("--only", nargs="*", choices=list(TARGETS) + list(SCALING) + ["flops"],
                    help="run these targets")
     p.add_argument("--repeat", type=int, default=1)
     p.add_argument("--full", action="store_true", help="whole crossings, no extrapolation")

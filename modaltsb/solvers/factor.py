@@ -26,7 +26,13 @@ import scipy.sparse.linalg as spla
 
 from modaltsb.errors import SolverError
 
-__all__ = ["Factor", "factorize"]
+__all__ = ["Factor", "factorize", "SOLVE_COLUMNS"]
+
+#: Right-hand sides per CHOLMOD solve call: more columns are solved in chunks of this
+#: many.  Per column on the default S (one thread; docs/performance.md): 0.27 ms in
+#: chunks of 8–16, 0.43 ms in one call of 128–512 columns (0.074 against 0.154 ms on the
+#: symmetric mirror half); the chunk's right-hand sides and solution stay in cache.
+SOLVE_COLUMNS = 16
 
 
 class Factor:
@@ -85,7 +91,14 @@ def _cholesky(A: sp.spmatrix) -> Factor | None:
 
     def solve(b: np.ndarray) -> np.ndarray:
         x = np.empty_like(b)
-        solver.solve(b[:, 0] if b.shape[1] == 1 else b, x[:, 0] if b.shape[1] == 1 else x)
+        if b.shape[1] == 1:
+            solver.solve(b[:, 0], x[:, 0])
+            return x
+        for lo in range(0, b.shape[1], SOLVE_COLUMNS):      # cache-sized column chunks
+            part = np.ascontiguousarray(b[:, lo:lo + SOLVE_COLUMNS])
+            out = np.empty_like(part)
+            solver.solve(part, out)
+            x[:, lo:lo + SOLVE_COLUMNS] = out
         return x
 
     return Factor("cholesky", n, solve)

@@ -98,6 +98,13 @@ def run(case, cache=None) -> Run:
                [" ".join(str(w.message).split()) for w in caught])
 
 
+def command(script: str, full: bool, overrides=None) -> str:
+    """The command line that makes a study's output: ``python studies/<script>.py``,
+    ``--full`` and one ``--set KEY=VALUE`` per override."""
+    sets = "".join(f" --set {k}={v}" for k, v in as_overrides(overrides).items())
+    return f"python studies/{script}.py" + (" --full" if full else "") + sets
+
+
 def folder(study: str, outdir=None) -> Path:
     """The output folder of a study (created): ``outdir`` or ``docs/results/<study>``."""
     p = Path(outdir) if outdir is not None else RESULTS / study
@@ -183,9 +190,7 @@ def write_readme(out: Path, title: str, question: str, full: bool, sections: lis
     for heading, text in sections:
         parts += [f"## {heading}", "", text.rstrip("\n"), ""]
     parts += ["## How this was made", "", f"    {command}", "",
-              f"modaltsb {modaltsb.__version__}, {time.strftime('%Y-%m-%d')}; the sweeps run "
-              "as a plain loop of `modaltsb.run` (to move to `modaltsb.sweep` when it lands).",
-              ""]
+              f"modaltsb {modaltsb.__version__}, {time.strftime('%Y-%m-%d')}.", ""]
     path = out / "README.md"
     path.write_text("\n".join(parts), encoding="utf-8")
     return path

@@ -127,7 +127,8 @@ def main(full: bool = False, outdir=None, overrides=None, dts=None) -> xr.Datase
     files = [_study.write_dataset(ds, out / "time_step.nc", base)]
     if _study.plots_module() is not None:
         files.append(_figure(out, ds, full))
-    files.append(_readme(out, ds, full, sorted({w for r in runs for w in r.warnings})))
+    files.append(_readme(out, ds, full, sorted({w for r in runs for w in r.warnings}),
+                         _study.command("time_step", full, overrides)))
     _study.done(out, files)
     return ds
 
@@ -160,7 +161,7 @@ def _figure(out, ds, full):
     return _study.save(fig, out / "error_against_dt.png", full)
 
 
-def _readme(out, ds, full, warns):
+def _readme(out, ds, full, warns, command):
     dts = ds.dt.values
     sections = []
     for s in ds.statistic.values:
@@ -182,7 +183,7 @@ def _readme(out, ds, full, warns):
         ("Warnings", "\n".join(f"- {w}" for w in warns) or "None.")]
     return _study.write_readme(
         out, "Time step", __doc__.split("\n\n")[0].replace("\n", " "), full, sections,
-        "python studies/time_step.py" + (" --full" if full else ""))
+        command)
 
 
 if __name__ == "__main__":

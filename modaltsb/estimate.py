@@ -34,21 +34,29 @@ COST = {
     "ref_inputs": (128, "1", "wheel-rail inputs of the default 8-car train (16 per car)"),
     "ref_modes": (4887, "1", "system modes up to 300 Hz of the default FE model"),
     "ref_cutoff_hz": (300.0, "Hz", "cut-off of those system modes"),
-    "step_base": (3.7e-3, "s", "per-step overhead (Python, contact rows), fitted to the FE "
-                  "default case (21.6 ms per step) and a one-span, one-car case (5.4 ms)"),
-    "step_per_dof": (0.28e-6, "s", "two sparse Cholesky solves per step, 2 x 2.9 ms at "
-                     "20 616 DOFs"),
-    "step_per_input": (95e-6, "s", "compliance products and contact system per wheel-rail "
+    "step_base": (0.73e-3, "s", "per-step overhead (Python, contact rows), fitted to the FE "
+                  "default case (3.75 ms per step) and a one-span, one-car case (1.43 ms), "
+                  "mirror split on"),
+    "step_per_dof": (3.1e-8, "s", "two half-size Cholesky solves per step (mirror split), "
+                     "2 x 0.32 ms at 20 616 DOFs"),
+    "step_per_dof_whole": (1.02e-7, "s", "two whole Cholesky solves per step (a profile: no "
+                           "mirror parity), 2 x 1.05 ms at 20 616 DOFs"),
+    "step_per_input": (18.6e-6, "s", "compliance products and contact system per wheel-rail "
                        "input and step"),
+    "moving_load_step": (4.8e-5, "s", "moving loads, the fixed part of a step (force history, "
+                         "predictors): HSLM-A1 over 9 spans, 576 DOFs, 1.3 s for 16 801 steps "
+                         "with the half of step_per_dof_whole"),
     "cb_step_per_entry": (13.4e-9, "s", "Craig-Bampton dense component blocks, per n^2 of "
                           "the placed components' FE DOFs n (250 ms per step, default case)"),
-    "build_per_dof": (0.24e-3, "s", "model build, 5 s for the default FE model"),
-    "slot_solve": (1.8e-3, "s", "compliance column of one rail DOF under the train (one "
-                   "column of a many-column solve)"),
-    "column_fe_per_dof": (1.6e-3 / 20616, "s", "exact stepper, one sparse solve per column "
-                          "and step (1.6 ms at 20 616 DOFs)"),
-    "column_fe_per_input": (1.7e-3 / 128, "s", "exact stepper, compliance and sparse "
-                            "products per column and step (1.7 ms at 128 inputs)"),
+    "build_per_dof": (5.8e-5, "s", "model build and mirror check, 1.2 s for the default FE "
+                      "model"),
+    "slot_solve": (3.7e-4, "s", "compliance column of one rail DOF under the train (one "
+                   "column of a many-column solve; 0.37 ms over 4 610 columns)"),
+    "column_fe_per_dof": (0.9e-3 / 20616, "s", "exact stepper: solves and sparse products "
+                          "per column and step (0.9 ms at 20 616 DOFs), with the next"),
+    "column_fe_per_input": (0.38e-3 / 128, "s", "exact stepper: contact rows and system "
+                            "per column and step (0.38 ms at 128 inputs); together 1.28 ms, "
+                            "from PEM's 1.15 s per step for 1 601 columns on 2 workers"),
     "column_modal": (0.44e-3, "s", "system-mode stepper per column and step at 4 887 modes "
                      "and 128 inputs (PEM, one worker: 0.70 s per step for 1 601 columns)"),
     "mc_harmonic": (6.7e-9, "s", "Monte Carlo sample synthesis per input, harmonic and step "
@@ -590,9 +598,11 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
         entries = sum(c.count * c.n_dofs ** 2 for c in comps)
         base_step = _c("step_base") + _c("cb_step_per_entry") * entries
     elif moving_loads:
-        base_step = _c("step_base") + 0.5 * _c("step_per_dof") * n_dofs
+        base_step = _c("moving_load_step") + 0.5 * _c("step_per_dof_whole") * n_dofs
     else:
-        base_step = (_c("step_base") + _c("step_per_dof") * (n_modes if modal else n_dofs)
+        # a profile has no mirror parity: the whole structure is solved
+        per_dof = _c("step_per_dof_whole" if case.irregularity.profile else "step_per_dof")
+        base_step = (_c("step_base") + per_dof * (n_modes if modal else n_dofs)
                      + _c("step_per_input") * n_r)
     if method == "deterministic":
         tp["time steps"] = n_steps * base_step

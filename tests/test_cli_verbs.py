@@ -256,12 +256,13 @@ def test_pem_columns_are_those_the_run_integrates():
 
 
 def test_default_case_estimate_matches_the_measured_run():
-    """docs/performance.md: the README main job takes 4 min 31 s and 1.19 GB; the cost
-    model is calibrated there and must stay within its stated factor of two."""
+    """docs/performance.md: the README main job took 47.8 s and 0.88 GB (2026-12-23, the
+    mirror split on); the cost model is calibrated there and must stay within its stated
+    factor of two."""
     est = estimate(load_case())
     assert est.n_dofs == 20616 and est.n_inputs == 128 and est.n_columns == 1
-    assert 271 / 2 < est.time_s < 271 * 2
-    assert 1.19e9 / 2 < est.memory < 1.19e9 * 2
+    assert 47.8 / 2 < est.time_s < 47.8 * 2
+    assert 0.88e9 / 2 < est.memory < 0.88e9 * 2
 
 
 def test_estimate_does_not_grow_with_the_case(monkeypatch):

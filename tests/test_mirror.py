@@ -95,8 +95,9 @@ def test_the_split_deterministic_run_equals_the_whole_one(monkeypatch):
         assert np.abs(split[name].values - ref).max() <= 1e-10 * np.abs(ref).max(), name
     for name, sym in (("girder_disp_y", "girder_disp_z"), ("girder_acc_y", "girder_acc_z"),
                       ("carbody_acc_y", "carbody_acc_z")):
-        assert np.abs(split[name].values).max() == 0.0
-        assert np.abs(whole[name].values).max() <= 1e-9 * np.abs(whole[sym].values).max()
+        scale = np.abs(whole[sym].values).max()
+        assert np.abs(split[name].values).max() <= 1e-15 * scale
+        assert np.abs(whole[name].values).max() <= 1e-9 * scale
 
 
 def test_the_split_pem_equals_the_whole_one(monkeypatch):

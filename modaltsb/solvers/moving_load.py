@@ -326,12 +326,16 @@ class _SparseStep:
 
     def __init__(self, M, C, K, S_lu, am):
         self.M, self.C, self.K, self.S_lu, self.am = M, C, K, S_lu, am
+        # C v + K u as one product with [C K] on [v; u]: on these small models the sparse
+        # dispatch (about 10 µs a call), not the arithmetic, is the cost of a product
+        self.CK = (sp.hstack([C, K]).tocsr() if sp.issparse(C) and sp.issparse(K)
+                   else np.hstack([np.asarray(C), np.asarray(K)]))
 
     def K_apply(self, u):
         return self.K @ u
 
     def solve(self, F, uw, vw, a):
-        g = F - self.C @ vw - self.K @ uw
+        g = F - self.CK @ np.concatenate([vw, uw])
         if self.am:
             g -= self.am * (self.M @ a)
         return self.S_lu.solve(g)

@@ -11,8 +11,8 @@
 - a dense matrix (a modal structure with full damping): LAPACK LU.
 
 Every factor solves real or complex right-hand sides of shape (n,) or (n, k) with a real
-factor; a complex one is solved as its real and imaginary parts stacked into one
-multi-column solve.
+factor; a complex one is solved as its interleaved real and imaginary parts (the float
+view of its C-ordered columns) in one multi-column solve.
 """
 
 from __future__ import annotations
@@ -64,10 +64,11 @@ class Factor:
         """
         b = np.asarray(b)
         if np.iscomplexobj(b):
-            two = np.concatenate([b.real.reshape(self.n, -1), b.imag.reshape(self.n, -1)], 1)
-            x = self._solve_real(np.ascontiguousarray(two, dtype=float))
-            k = two.shape[1] // 2
-            return (x[:, :k] + 1j * x[:, k:]).reshape(b.shape)
+            # the C-ordered complex columns read as interleaved real ones (Re, Im, Re, …):
+            # one real multi-column solve, no copies to split and join the parts
+            bc = np.ascontiguousarray(b.reshape(self.n, -1), dtype=np.complex128)
+            x = np.ascontiguousarray(self._solve_real(bc.view(np.float64)))
+            return x.view(np.complex128).reshape(b.shape)
         x = self._solve_real(np.ascontiguousarray(b.reshape(self.n, -1), dtype=float))
         return x.reshape(b.shape)
 

@@ -95,11 +95,11 @@ rng = np.random.default_rng(0)
 b = rng.standard_normal((S.n_dofs, k))
 out = {}
 with threadpool_limits(1, "blas"):
-    for label, fac, L in (("whole", factorize(A), nnz_L(A)), ("half+", HalfFactor(A, m, 1),
-                          None), ("half-", HalfFactor(A, m, -1), None)):
-        if L is None:
-            P = m.basis(1 if label == "half+" else -1)
-            L = nnz_L(P.T @ A @ P)
+    kernels = [("whole", factorize(A), nnz_L(A))]
+    for p, label in ((1, "half+"), (-1, "half-")):
+        P = m.basis(p)
+        kernels.append((label, HalfFactor(A, P, p), nnz_L(P.T @ A @ P)))
+    for label, fac, L in kernels:
         t = best(lambda: fac.solve(b))
         out[label] = {"nnz_L": L, "solve_s": t, "gflops": 4 * L * k / t / 1e9}
     xc = b[:, :k // 2] + 1j * b[:, k // 2:]

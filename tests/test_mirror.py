@@ -64,7 +64,7 @@ def test_half_factors_solve_their_parity_exactly_and_drop_the_other(small_fe):
     m = structure_mirror(small_fe)
     S = small_fe.M + 1e-4 * small_fe.C + 1e-7 * small_fe.K
     full = factorize(S)
-    halves = {p: HalfFactor(S, m, p) for p in (1, -1)}
+    halves = {p: HalfFactor(S, m.basis(p), p) for p in (1, -1)}
     assert halves[1].n_half + halves[-1].n_half == small_fe.n_dofs
     rng = np.random.default_rng(3)
     b = rng.standard_normal((small_fe.n_dofs, 5)) + 1j * rng.standard_normal((small_fe.n_dofs, 5))

@@ -94,15 +94,22 @@ def _cholesky(A: sp.spmatrix) -> Factor | None:
         x = np.empty_like(b)
         if b.shape[1] == 1:
             solver.solve(b[:, 0], x[:, 0])
-            return x
-        for lo in range(0, b.shape[1], SOLVE_COLUMNS):      # cache-sized column chunks
-            part = np.ascontiguousarray(b[:, lo:lo + SOLVE_COLUMNS])
-            out = np.empty_like(part)
-            solver.solve(part, out)
-            x[:, lo:lo + SOLVE_COLUMNS] = out
+        elif b.shape[1] <= SOLVE_COLUMNS:
+            solver.solve(b, x)
+        else:
+            _chunked(solver, b, x)
         return x
 
     return Factor("cholesky", n, solve)
+
+
+def _chunked(solver, b: np.ndarray, x: np.ndarray) -> None:
+    """x = A⁻¹ b by calls of :data:`SOLVE_COLUMNS` contiguous columns."""
+    for lo in range(0, b.shape[1], SOLVE_COLUMNS):      # cache-sized column chunks
+        part = np.ascontiguousarray(b[:, lo:lo + SOLVE_COLUMNS])
+        out = np.empty_like(part)
+        solver.solve(part, out)
+        x[:, lo:lo + SOLVE_COLUMNS] = out
 
 
 def _is_symmetric(A: sp.spmatrix) -> bool:

@@ -229,14 +229,13 @@ class HalfFactor(Factor):
     ----------
     A : scipy.sparse matrix (n, n)
         The full matrix, invariant under the reflection.
-    mirror : SignedPermutation
-        The reflection of the coordinates.
+    P : scipy.sparse matrix (n, n_p)
+        The orthonormal basis of the half (:meth:`SignedPermutation.basis`).
     parity : {1, -1}
-        The half to keep.
+        The half it spans.
     """
 
-    def __init__(self, A, mirror: SignedPermutation, parity: int) -> None:
-        P = mirror.basis(parity)
+    def __init__(self, A, P, parity: int) -> None:
         self.P, self.Pt = P, P.T.tocsr()
         self.parity = int(parity)
         self.half = factorize((self.Pt @ sp.csr_matrix(A) @ P).tocsr())
@@ -261,11 +260,15 @@ class Mirror:
     ----------
     structure, vehicle, inputs : SignedPermutation
         The maps of q_s, q_v and the rail inputs r.
+    bases : dict
+        Parity (1, −1) → the orthonormal basis of that half of q_s (formed once, shared
+        by every factor of every block).
     """
 
     structure: SignedPermutation
     vehicle: SignedPermutation
     inputs: SignedPermutation
+    bases: dict
 
     def parity(self, r: np.ndarray, tol: float = TOLERANCE) -> int:
         """The parity of values at the rail inputs (:func:`parity_of` with the inputs' map).
@@ -298,7 +301,7 @@ class Mirror:
         -------
         HalfFactor
         """
-        return HalfFactor(A, self.structure, parity)
+        return HalfFactor(A, self.bases[parity], parity)
 
 
 def model_mirror(model, vehicle_labels, input_vehicle, input_axle, input_side,
@@ -343,7 +346,6 @@ def model_mirror(model, vehicle_labels, input_vehicle, input_axle, input_side,
     pairs += [(Rr, getattr(model, a), Rr) for a in ("M_rr", "C_rr", "C_re", "K_rr")]
     if not all(_invariant(L, A, R) for L, A, R in pairs):
         return None
-    mirror = Mirror(Ms, Mv, Mr)
     if parity_of(Mr, model.f_r) != 1 or parity_of(Mv, model.f_q) != 1:
         return None
     if not np.array_equal(model.x0[Mr.index], model.x0):
@@ -353,7 +355,7 @@ def model_mirror(model, vehicle_labels, input_vehicle, input_axle, input_side,
     X = model.x0[None, :] + model.speed * times[:, None]
     if not all(_invariant(Rr3, rows.Bh, Rs) for rows in model.reader.at_many(X)):
         return None
-    return mirror
+    return Mirror(Ms, Mv, Mr, {p: Ms.basis(p) for p in (1, -1)})
 
 
 def parity_of(perm: SignedPermutation, x: np.ndarray, tol: float = TOLERANCE) -> int:
@@ -408,8 +410,7 @@ def excitation_parity(model, excitation) -> int:
     ValueError
         When the excitation does not have the parity it claims.
     """
-    p = int(getattr(excitation, "parity", 0))
-    mirror = getattr(model, "mirror", None)
+    p, mirror = int(excitation.parity), model.mirror
     if p == 0 or mirror is None:
         return 0
     if p not in (1, -1):

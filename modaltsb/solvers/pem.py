@@ -155,8 +155,8 @@ def _parity_blocks(rsr: RandomSetup, cols: np.ndarray, B: int) -> tuple[list, li
     """
     mirror = rsr.run.model.mirror
     if mirror is None or not len(cols):
-        return [cols[s:s + B] for s in range(0, len(cols), B)] or [cols], \
-            [0] * max(1, -(-len(cols) // B))
+        blocks = [cols[s:s + B] for s in range(0, len(cols), B)] or [cols]
+        return blocks, [0] * len(blocks)
     of = np.array([mirror.parity(rsr.T[:, c]) for c in cols[:, 0]])
     mean = 1 if rsr.mean_irregularity is None else 0
     order = [mean] + [p for p in (1, -1, 0) if p != mean]

@@ -74,7 +74,7 @@ from threadpoolctl import threadpool_limits
 import modaltsb
 from modaltsb.reduction.synthesis import build_structure
 from modaltsb.solvers.factor import factorize
-from modaltsb.solvers.mirror import HalfFactor, structure_mirror
+from modaltsb.solvers.mirror import structure_mirror
 from modaltsb.solvers.system import spmm
 case = modaltsb.load_case()
 S = build_structure(case)
@@ -95,12 +95,13 @@ rng = np.random.default_rng(0)
 b = rng.standard_normal((S.n_dofs, k))
 out = {}
 with threadpool_limits(1, "blas"):
-    kernels = [("whole", factorize(A), nnz_L(A))]
+    kernels = [("whole", A)]
     for p, label in ((1, "half+"), (-1, "half-")):
         P = m.basis(p)
-        kernels.append((label, HalfFactor(A, P, p), nnz_L(P.T @ A @ P)))
-    for label, fac, L in kernels:
-        t = best(lambda: fac.solve(b))
+        kernels.append((label, (P.T @ A @ P).tocsc()))      # the half model's S_p
+    for label, Ak in kernels:
+        fac, L, bk = factorize(Ak), nnz_L(Ak), b[:Ak.shape[0]]
+        t = best(lambda: fac.solve(bk))
         out[label] = {"nnz_L": L, "solve_s": t, "gflops": 4 * L * k / t / 1e9}
     xc = b[:, :k // 2] + 1j * b[:, k // 2:]
     t = best(lambda: spmm(S.K, xc))

@@ -12,7 +12,7 @@ from modaltsb.case import load_case
 from modaltsb.reduction.synthesis import build_structure
 from modaltsb.solvers.coupled import integrate
 from modaltsb.solvers.factor import factorize
-from modaltsb.solvers.mirror import HalfFactor, model_mirror, structure_mirror
+from modaltsb.solvers.mirror import model_mirror, structure_mirror
 from modaltsb.solvers.pem import _parity_blocks, _pseudo_irregularity, pseudo_moments
 from modaltsb.solvers.random_common import random_setup
 from modaltsb.solvers.system import Excitation
@@ -58,25 +58,51 @@ def test_structure_mirror_is_an_involution_that_leaves_the_matrices_invariant(sm
     assert structure_mirror(cb) is None
 
 
-def test_half_factors_solve_their_parity_exactly_and_drop_the_other(small_fe):
-    """P_p S_p⁻¹ P_pᵀ b = S⁻¹ b for b of parity p (real and complex, many columns); the
-    two halves together give S⁻¹ b for any b."""
+def test_the_half_bases_solve_their_parity_exactly_and_drop_the_other(small_fe):
+    """P_p S_p⁻¹ P_pᵀ b = S⁻¹ b for b of parity p (S_p = P_pᵀ S P_p; real and complex,
+    many columns); the two halves together give S⁻¹ b for any b."""
     m = structure_mirror(small_fe)
     S = small_fe.M + 1e-4 * small_fe.C + 1e-7 * small_fe.K
     full = factorize(S)
-    halves = {p: HalfFactor(S, m.basis(p), p) for p in (1, -1)}
-    assert halves[1].n_half + halves[-1].n_half == small_fe.n_dofs
+    P = {p: m.basis(p) for p in (1, -1)}
+    halves = {p: factorize((P[p].T @ S @ P[p]).tocsr()) for p in (1, -1)}
+    assert halves[1].n + halves[-1].n == small_fe.n_dofs
+
+    def solve(p, b):
+        return P[p] @ halves[p].solve(P[p].T @ b)
+
     rng = np.random.default_rng(3)
     b = rng.standard_normal((small_fe.n_dofs, 5)) + 1j * rng.standard_normal((small_fe.n_dofs, 5))
     x = full.solve(b)
     scale = np.abs(x).max()
-    for p, h in halves.items():
+    for p in (1, -1):
         bp = 0.5 * (b + p * m.apply(b))                           # the parity-p part of b
-        assert np.abs(h.solve(bp) - full.solve(bp)).max() <= 1e-12 * scale
-        assert np.abs(h.solve(b - bp)).max() <= 1e-12 * scale
-    both = halves[1].solve(b) + halves[-1].solve(b)
-    assert np.abs(both - x).max() <= 1e-12 * scale
-    assert np.abs(halves[1].solve(b[:, 0].real) - halves[1].solve(b[:, :1].real)[:, 0]).max() == 0
+        assert np.abs(solve(p, bp) - full.solve(bp)).max() <= 1e-12 * scale
+        assert np.abs(solve(p, b - bp)).max() <= 1e-12 * scale
+    assert np.abs(solve(1, b) + solve(-1, b) - x).max() <= 1e-12 * scale
+
+
+def test_the_half_model_is_the_whole_one_on_the_half_basis():
+    """Mirror.half: its matrices are P_pᵀ A P_p, its contact rows (at several instants)
+    and DOF rows are those of the whole model times P_p, and it is formed once per
+    parity."""
+    rs = det.setup(load_case(overrides=CASE))
+    model, mirror = rs.model, rs.model.mirror
+    X = model.x0[None, :] + model.speed * np.array([0.0, 0.11, 0.27])[:, None]
+    keys = np.flatnonzero(np.isfinite(model.reader.key_x))[::7]
+    for p in (1, -1):
+        P = mirror.bases[p]
+        half = mirror.half(model, p)
+        assert mirror.half(model, p) is half and half.mirror is None
+        assert half.n_s == P.shape[1]
+        for name in ("M_s", "C_s", "K_s"):
+            A = getattr(model, name)
+            assert abs(getattr(half, name) - P.T @ A @ P).max() <= 1e-15 * abs(A).max()
+        for whole, on_half in zip(model.reader.at_many(X), half.reader.at_many(X)):
+            ref = (whole.Bh @ P).toarray()
+            assert np.abs(on_half.Bh.toarray() - ref).max() <= 1e-15 * np.abs(ref).max()
+        R = model.reader.dof_matrix(keys)
+        assert abs(half.reader.dof_matrix(keys) - P.T @ R).max() <= 1e-15
 
 
 def test_the_split_deterministic_run_equals_the_whole_one(monkeypatch):

@@ -20,6 +20,7 @@ input with their coefficients, so that a solver can also combine cached per-DOF 
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -204,6 +205,7 @@ class ContactReader:
             self.offset = np.stack([np.zeros(len(side)), y, np.full(len(side), lv.deck)], 1)
         self.row = np.array([_ROW[d] for d in direction])
         self.n_r = len(side)
+        self.n_q = structure.n_dofs                 # coordinates the rows are written on
         # global key of a physical DOF: offset of its part + local DOF index
         self._key_base = np.cumsum([0] + [p.component.n_dofs for p in structure.parts])
         self.n_keys = int(self._key_base[-1])
@@ -364,7 +366,7 @@ class ContactReader:
     def dof_matrix(self, keys: np.ndarray) -> sp.csc_matrix:
         """R (n_q, m): column j holds the row R_d of the physical DOF ``keys[j]`` (u_d = R_d q)."""
         keys = np.asarray(keys, dtype=int)
-        n_q = self.structure.n_dofs
+        n_q = self.n_q
         if self._direct:
             col, val = self._key_col[keys], self._key_val[keys]
             ok = col >= 0
@@ -422,7 +424,7 @@ class ContactReader:
             pairs = [(cols[i], vals[i]) for i in range(n_t)]
         else:
             pairs = [self._dense_rows(part[i], dofs[i], coef[i]) for i in range(n_t)]
-        n_q = self.structure.n_dofs
+        n_q = self.n_q
         return [ContactRows(keys[i], coef[i], X[i], c, v, n_q)
                 for i, (c, v) in enumerate(pairs)]
 
@@ -434,6 +436,49 @@ class ContactReader:
     def direct(self) -> bool:
         """Whether every component is unreduced, so that a DOF key selects one coordinate."""
         return self._direct
+
+    def on_basis(self, P) -> "ContactReader":
+        """The same reader with its rows written on the coordinates y of q = P y.
+
+        Every row of P must hold at most one entry (a DOF maps to one new coordinate,
+        scaled, or to none), as the mirror halves' bases do
+        (:meth:`modaltsb.solvers.mirror.SignedPermutation.basis`): the rows keep their
+        padded width and a DOF outside the basis reads nothing.
+
+        Parameters
+        ----------
+        P : scipy.sparse matrix (n_q, n_y)
+            The basis, on this reader's coordinates.
+
+        Returns
+        -------
+        ContactReader
+            A shallow copy whose rows, DOF matrix and load forces are on y.
+
+        Raises
+        ------
+        ModelError
+            For a reduced structure (no direct DOF rows) or a P row with two entries.
+        """
+        P = sp.csr_matrix(P)
+        if not self._direct:
+            raise ModelError("on_basis needs unreduced components (direct DOF rows)")
+        if P.shape[0] != self.n_q or np.any(np.diff(P.indptr) > 1):
+            raise ModelError(f"on_basis: P must be ({self.n_q}, n) with at most one entry "
+                             f"per row, got shape {P.shape}")
+        one = np.diff(P.indptr) == 1
+        col_of = np.full(self.n_q, -1)
+        val_of = np.zeros(self.n_q)
+        col_of[one] = P.indices
+        val_of[one] = P.data
+        out = copy.copy(self)
+        c = self._key_col
+        safe = np.maximum(c, 0)
+        out._key_col = np.where(c >= 0, col_of[safe], -1)
+        out._key_val = np.where(out._key_col >= 0, self._key_val * val_of[safe], 0.0)
+        out.n_q = P.shape[1]
+        out._rows_cache, out._groups_cache = {}, None
+        return out
 
     def load_forces(self, x0: np.ndarray, speed: float, times: np.ndarray,
                     f: np.ndarray, columns: np.ndarray | None = None) -> np.ndarray:
@@ -466,7 +511,7 @@ class ContactReader:
             raise ModelError("load_forces needs unreduced components (direct DOF rows)")
         times = np.asarray(times, dtype=float)
         n_t = len(times)
-        n_q = self.structure.n_dofs
+        n_q = self.n_q
         remap = None
         if columns is not None:
             remap = np.full(n_q, len(columns))                 # others: a dropped bin

@@ -30,8 +30,8 @@ compliance R_d S_s⁻¹ R_eᵀ, computed once when a wheel first reaches the DOF
 the last wheel has passed, so no factorisation happens inside the time loop.  The static equilibrium
 of the train at t = 0 starts the run (convective terms off), and a_0 follows from the
 equation of motion at t = 0.  On a model symmetric about the track centreline
-(``model.mirror``) columns of one parity (``excitation.parity``) are solved with the factor
-of that half of S_s (:mod:`modaltsb.solvers.mirror`).
+(``model.mirror``) the callers integrate columns of one parity (``excitation.parity``) on
+that half of the structure, a model of its own (:meth:`modaltsb.solvers.mirror.Mirror.half`).
 """
 
 from __future__ import annotations
@@ -202,14 +202,14 @@ def _integrate(model, excitation, dt, n_steps, scheme, record, record_every, pro
     n_s, n_v = model.n_s, model.n_v
     rows0 = model.contact(0.0)
     irr0 = irregularity(model, excitation, 0.0)
-    # static equilibrium at t = 0 (no velocity, no convective terms); columns of one
-    # mirror parity are solved on that half of the structure (modaltsb.solvers.mirror)
-    parity = excitation_parity(model, excitation)
+    # a claimed mirror parity is checked before any work (the caller integrates such
+    # columns on the half model, modaltsb.solvers.mirror.Mirror.half)
+    excitation_parity(model, excitation)
+    # static equilibrium at t = 0 (no velocity, no convective terms)
     if n_s:
-        fac = factorize if not parity else (lambda A: model.mirror.factor(A, parity))
-        K_lu = fac(model.K_s)
-        M_lu = fac(model.M_s)
-        S_lu = fac(_combine(cm, model.M_s, cc, model.C_s, ck, model.K_s))
+        K_lu = factorize(model.K_s)
+        M_lu = factorize(model.M_s)
+        S_lu = factorize(_combine(cm, model.M_s, cc, model.C_s, ck, model.K_s))
     else:
         K_lu = M_lu = S_lu = None
     zeros_s = np.zeros((n_s, n_col), dtype)

@@ -31,7 +31,7 @@ from modaltsb.reduction.synthesis import Structure, build_structure
 from modaltsb.reduction.system_modes import system_modes, system_modes_key
 from modaltsb.results import global_attrs
 from modaltsb.solvers.coupled import integrate
-from modaltsb.solvers.mirror import model_mirror
+from modaltsb.solvers.mirror import excitation_parity, model_mirror
 from modaltsb.solvers.moving_load import integrate_loads, is_moving_load
 from modaltsb.solvers.newmark import Scheme
 from modaltsb.solvers.system import CoupledModel, Excitation, StepRecord, spmm
@@ -296,6 +296,44 @@ def _stack_rows(outputs: dict) -> tuple:
     return stack(_DISP_ROWS) + stack(_ACC_ROWS)
 
 
+def on_half(rs: RunSetup, excitation: Excitation) -> RunSetup:
+    """The run on which to integrate columns of ``excitation``: the half of the structure
+    that their mirror parity keeps, or ``rs`` itself.
+
+    The claimed ``excitation.parity`` is checked first
+    (:func:`~modaltsb.solvers.mirror.excitation_parity`).  On the half, the structural
+    state is y with q_s = P_p y (:meth:`~modaltsb.solvers.mirror.Mirror.half`), and the
+    output rows are A P_p, so that :func:`standard_outputs` of a record on the half gives
+    the responses of the whole model.
+
+    Parameters
+    ----------
+    rs : RunSetup
+        The run on the whole model.
+    excitation : Excitation
+        The columns to integrate.
+
+    Returns
+    -------
+    RunSetup
+        ``rs`` when the model has no mirror or the parity is 0, else the half run.
+
+    Raises
+    ------
+    ValueError
+        When the excitation does not have the parity it claims.
+    """
+    parity = excitation_parity(rs.model, excitation)
+    if not parity:
+        return rs
+    P = rs.model.mirror.bases[parity]
+    A_u, sl_u, A_a, sl_a = rs.output_stack
+    stack = tuple(None if A is None else (A @ P).tocsr() if sp.issparse(A) else A @ P
+                  for A in (A_u, A_a))
+    return dataclasses.replace(rs, model=rs.model.mirror.half(rs.model, parity),
+                               output_stack=(stack[0], sl_u, stack[1], sl_a))
+
+
 def standard_outputs(rs: RunSetup, rec: StepRecord) -> dict[str, np.ndarray]:
     """The standard responses of every column at one instant.
 
@@ -554,11 +592,11 @@ def run_deterministic(case: Case, cache: MutableMapping | None = None,
     if is_moving_load(rs0.model):     # axle loads: the force history at once
         rec = _moving_load_record(rs0, np.ones(1), progress)
     else:
-        rec = _Recorder(rs0)
         # the train's weight on perfect track is mirror-symmetric (parity +1)
-        parity = 1 if irregularity is None else 0
-        integrate(rs0.model, Excitation(np.ones(1), irregularity, parity), rs0.dt, rs0.n_steps,
-                  rs0.scheme, rec, progress=progress)
+        exc = Excitation(np.ones(1), irregularity, 1 if irregularity is None else 0)
+        rs = on_half(rs0, exc)
+        rec = _Recorder(rs)
+        integrate(rs.model, exc, rs.dt, rs.n_steps, rs.scheme, rec, progress=progress)
     ds = response_dataset(rs0, rec)
     _warnings(ds, rs0)
     ds.attrs.update(global_attrs(case, "deterministic"))

@@ -16,11 +16,15 @@ S = P₊ S₊ P₊ᵀ + P₋ S₋ P₋ᵀ with S± = P±ᵀ S P±, so that for a
 
     S⁻¹ b = P_p S_p⁻¹ P_pᵀ b,
 
-one factor and one solve of about half the order.  On the default FE model (20 616 DOFs:
-9 566 symmetric, 11 050 antisymmetric) a solve with 400 columns takes 0.26 ms per column on
-the symmetric half and 0.38 ms on the antisymmetric one, against 0.75 ms on the whole
-(docs/performance.md).  The vertical profile and the gauge are symmetric excitations,
-alignment and cross level antisymmetric; the train's weight is symmetric.
+one factor and one solve of about half the order.  Since every operator of a step commutes
+with R, a column of parity p stays in the span of P_p for the whole crossing, so the
+integration itself runs on the half coordinates y (q_s = P_p y, :meth:`Mirror.half`): the
+factor of S_p, the products with P_pᵀ K P_p and P_pᵀ C P_p, the contact rows B P_p and a
+state of n_p rows.  On the default FE model (20 616 DOFs: 9 566 symmetric, 11 050
+antisymmetric) a solve with 400 columns takes 0.26 ms per column on the symmetric half and
+0.38 ms on the antisymmetric one, against 0.75 ms on the whole (docs/performance.md).  The
+vertical profile and the gauge are symmetric excitations, alignment and cross level
+antisymmetric; the train's weight is symmetric.
 
 :func:`model_mirror` builds the three maps and checks every invariance numerically; a model
 that fails any check (an unsymmetric vehicle, a reduced structure whose internal modes are
@@ -29,15 +33,13 @@ not mapped DOF by DOF) gets no mirror and is solved whole.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
 
-from modaltsb.solvers.factor import Factor, factorize
-from modaltsb.solvers.system import spmm
-
-__all__ = ["SignedPermutation", "Mirror", "HalfFactor", "structure_mirror",
+__all__ = ["SignedPermutation", "Mirror", "structure_mirror",
            "vehicle_mirror", "input_mirror", "model_mirror", "excitation_parity", "parity_of"]
 
 #: Sign of each node DOF under y → −y.
@@ -220,38 +222,6 @@ def input_mirror(vehicle, axle, side, direction) -> SignedPermutation | None:
     return SignedPermutation(index, sign)
 
 
-class HalfFactor(Factor):
-    """S⁻¹ restricted to one parity: ``solve(b) = P_p S_p⁻¹ P_pᵀ b`` (module docstring).
-
-    Exact for right-hand sides of that parity; the other parity's part of b is dropped.
-
-    Parameters
-    ----------
-    A : scipy.sparse matrix (n, n)
-        The full matrix, invariant under the reflection.
-    P : scipy.sparse matrix (n, n_p)
-        The orthonormal basis of the half (:meth:`SignedPermutation.basis`).
-    parity : {1, -1}
-        The half it spans.
-    """
-
-    def __init__(self, A, P, parity: int) -> None:
-        self.P, self.Pt = P, P.T.tocsr()
-        self.parity = int(parity)
-        self.half = factorize((self.Pt @ sp.csr_matrix(A) @ P).tocsr())
-        super().__init__(f"{self.half.kind}/mirror{parity:+d}", A.shape[0], None)
-
-    @property
-    def n_half(self) -> int:
-        """Order of the half problem."""
-        return self.half.n
-
-    def solve(self, b: np.ndarray) -> np.ndarray:
-        b = np.asarray(b)
-        y = self.half.solve(spmm(self.Pt, b.reshape(self.n, -1)))
-        return spmm(self.P, y).reshape(b.shape)
-
-
 @dataclass(frozen=True, eq=False)
 class Mirror:
     """The reflection y → −y of a coupled model whose every part is symmetric.
@@ -261,14 +231,16 @@ class Mirror:
     structure, vehicle, inputs : SignedPermutation
         The maps of q_s, q_v and the rail inputs r.
     bases : dict
-        Parity (1, −1) → the orthonormal basis of that half of q_s (formed once, shared
-        by every factor of every block).
+        Parity (1, −1) → the orthonormal basis P_p of that half of q_s (formed once).
+    halves : dict
+        Parity → (whole model, its half model): :meth:`half`'s store.
     """
 
     structure: SignedPermutation
     vehicle: SignedPermutation
     inputs: SignedPermutation
     bases: dict
+    halves: dict = field(default_factory=dict)
 
     def parity(self, r: np.ndarray, tol: float = TOLERANCE) -> int:
         """The parity of values at the rail inputs (:func:`parity_of` with the inputs' map).
@@ -287,21 +259,38 @@ class Mirror:
         """
         return parity_of(self.inputs, r, tol)
 
-    def factor(self, A, parity: int) -> HalfFactor:
-        """The half factor of a structural matrix for columns of one parity.
+    def half(self, model, parity: int):
+        """The coupled model restricted to the half of one parity (module docstring).
+
+        Its structural coordinates are y with q_s = P_p y: the matrices P_pᵀ A P_p, the
+        contact rows B P_p; the vehicle, its blocks and the inputs are unchanged.  Columns
+        of parity p integrate on it exactly as on the whole model.  Formed once per parity
+        and kept (every block of a run shares it).
 
         Parameters
         ----------
-        A : scipy.sparse matrix (n_s, n_s)
-            A matrix invariant under the structure's reflection (K, M or S).
+        model : CoupledModel
+            The whole model this mirror belongs to.
         parity : {1, -1}
             The columns' parity.
 
         Returns
         -------
-        HalfFactor
+        CoupledModel
+            On n_p coordinates, with no mirror of its own.
         """
-        return HalfFactor(A, self.bases[parity], parity)
+        if parity not in (1, -1):
+            raise ValueError(f"parity = {parity!r}: allowed 1 or -1")
+        hit = self.halves.get(parity)
+        if hit is not None and hit[0] is model:
+            return hit[1]
+        P = self.bases[parity]
+        Pt = P.T.tocsr()
+        A = {name: (Pt @ sp.csr_matrix(getattr(model, name)) @ P).tocsr()
+             for name in ("M_s", "C_s", "K_s")}
+        half = dataclasses.replace(model, **A, reader=model.reader.on_basis(P), mirror=None)
+        self.halves[parity] = (model, half)
+        return half
 
 
 def model_mirror(model, vehicle_labels, input_vehicle, input_axle, input_side,

@@ -33,7 +33,7 @@ from modaltsb.case import Case
 from modaltsb.interaction.irregularity import pseudo_excitation
 from modaltsb.results import global_attrs
 from modaltsb.solvers.coupled import integrate
-from modaltsb.solvers.deterministic import RESPONSE_ATTRS, standard_outputs
+from modaltsb.solvers.deterministic import RESPONSE_ATTRS, on_half, standard_outputs
 from modaltsb.solvers.parallel import check_workers, columns_for_workers, map_blocks
 from modaltsb.solvers.random_common import (
     DERIVED,
@@ -234,9 +234,9 @@ class _Totals:
 class _BlockRecorder:
     """Record callback of one block: reduces the pseudo responses on the fly."""
 
-    def __init__(self, rsr: RandomSetup, tot: _Totals, cols: np.ndarray, with_mean: bool,
-                 outputs: Callable):
-        self.rsr, self.tot, self.outputs = rsr, tot, outputs
+    def __init__(self, rsr: RandomSetup, run, tot: _Totals, cols: np.ndarray,
+                 with_mean: bool, outputs: Callable):
+        self.rsr, self.run, self.tot, self.outputs = rsr, run, tot, outputs
         self.off = 1 if with_mean else 0
         self.B = len(cols)
         self.with_mean = with_mean
@@ -288,7 +288,7 @@ class _BlockRecorder:
         if self.with_mean:
             tot.t[n] = rec.t
         current, diffs = {}, {}
-        for name, val in self.outputs(self.rsr.run, rec).items():
+        for name, val in self.outputs(self.run, rec).items():
             tot.ensure(name, val.shape[:-1])
             if self.with_mean:
                 tot.mean[name][..., n] = val[..., 0].real
@@ -372,9 +372,10 @@ def pseudo_moments(rsr: RandomSetup, outputs: Callable = standard_outputs,
         gamma = np.zeros(2 * len(block) + (1 if with_mean else 0))
         if with_mean:
             gamma[0] = 1.0
-        rec = _BlockRecorder(rsr, part, block, with_mean, outputs)
         exc = Excitation(gamma, _pseudo_irregularity(rsr, block, with_mean), parities[i])
-        integrate(run.model, exc, run.dt, run.n_steps, run.scheme, rec, progress=step)
+        rs = on_half(run, exc)            # one parity: integrated on that half
+        rec = _BlockRecorder(rsr, rs, part, block, with_mean, outputs)
+        integrate(rs.model, exc, rs.dt, rs.n_steps, rs.scheme, rec, progress=step)
         rec.finish()
         return part
 

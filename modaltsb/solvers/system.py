@@ -153,9 +153,10 @@ class Excitation:
     parity : int
         +1 when every column is mirror-symmetric about the track centreline (the train's
         weight, vertical profile, gauge), −1 when every column is antisymmetric (alignment,
-        cross level), 0 for neither or unknown.  On a model with a ``mirror`` a column of
-        parity ±1 is solved on that half of the structure (checked before the run:
-        :func:`modaltsb.solvers.mirror.excitation_parity`).
+        cross level), 0 for neither or unknown.  On a model with a ``mirror`` the claim is
+        checked before any step (:func:`modaltsb.solvers.mirror.excitation_parity`), and
+        :func:`modaltsb.solvers.deterministic.on_half` integrates such columns on that half
+        of the structure.
     """
 
     gravity: np.ndarray

@@ -35,6 +35,35 @@ def test_cholesky_solves_real_and_complex_columns_like_a_dense_solve():
         assert np.abs(x - ref).max() <= 1e-12 * np.abs(ref).max()
 
 
+def test_many_columns_take_the_compiled_substitutions_and_agree_with_cholmod():
+    """From MANY_COLUMNS real columns the SPD factor solves by SuperLU's L U and the
+    compiled substitutions (permuted rows, column chunks): the same solution as CHOLMOD's
+    few-column solve and a dense solve, for real and complex columns and for more columns
+    than one chunk."""
+    from modaltsb.solvers import triangular
+    from modaltsb.solvers.factor import MANY_COLUMNS
+    A = _spd(n=300, seed=4)
+    A = A + sp.random(300, 300, density=0.01, random_state=4) * 0.05
+    A = sp.csr_matrix(A + A.T + 2.0 * sp.identity(300))      # SPD, scattered coupling
+    f = factorize(A)
+    assert f.kind == "cholesky"
+    tri = triangular.sparse_spd_lu(A)
+    assert tri is not None and not np.array_equal(tri._q_in, np.arange(300))
+    rng = np.random.default_rng(2)
+    dense = A.toarray()
+    k = triangular.CHUNK + 37                                 # two chunks, the last short
+    for b in (rng.standard_normal((300, k)),
+              rng.standard_normal((300, MANY_COLUMNS // 2))
+              + 1j * rng.standard_normal((300, MANY_COLUMNS // 2))):
+        ref = np.linalg.solve(dense, b)
+        x = f.solve(b)
+        assert np.abs(x - ref).max() <= 1e-12 * np.abs(ref).max()
+        few = np.concatenate([f.solve(b[:, j:j + 1]) for j in range(4)], axis=1)
+        assert np.abs(x[:, :4] - few).max() <= 1e-13 * np.abs(ref).max()
+    indefinite = sp.csr_matrix(A - 50.0 * sp.identity(300))
+    assert triangular.sparse_spd_lu(indefinite) is None
+
+
 def test_indefinite_and_unsymmetric_fall_back_to_superlu_and_dense_to_lu():
     A = _spd()
     shift = sp.identity(60) * 3.5                    # indefinite: some pivots negative

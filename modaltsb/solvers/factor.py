@@ -3,10 +3,14 @@
 :func:`factorize` picks the fastest exact factorisation that applies:
 
 - a sparse symmetric positive definite matrix (S = c_m M + c_c C + c_k K of a Newmark or
-  generalized-α step, K and M of the static start): a supernodal Cholesky factor
-  (CHOLMOD with a nested-dissection ordering, from the ``cholespy`` wheel).  On the
-  default FE model (20 616 DOFs) one right-hand side takes 2.9 ms against 10.7 ms for
-  SuperLU, 64 right-hand sides 1.8 ms each against 4.6 ms (docs/performance.md);
+  generalized-α step, K and M of the static start), by the number of columns of a solve:
+  - fewer than :data:`MANY_COLUMNS`: a supernodal Cholesky factor (CHOLMOD with a
+    nested-dissection ordering, from the ``cholespy`` wheel).  On the default FE model
+    (20 616 DOFs) one right-hand side takes 2.9 ms against 10.7 ms for SuperLU;
+  - :data:`MANY_COLUMNS` or more: SuperLU's L U of the same matrix (minimum degree on
+    A + Aᵀ, diagonal pivots) applied by compiled row substitutions
+    (:mod:`modaltsb.solvers.triangular`), 1.5–3× faster per column than CHOLMOD there
+    (docs/performance.md).  It is formed at the first such solve;
 - any other sparse matrix: SuperLU (minimum degree on AᵀA);
 - a dense matrix (a modal structure with full damping): LAPACK LU.
 
@@ -25,14 +29,17 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from modaltsb.errors import SolverError
+from modaltsb.solvers.triangular import sparse_spd_lu
 
-__all__ = ["Factor", "factorize", "SOLVE_COLUMNS"]
+__all__ = ["Factor", "factorize", "MANY_COLUMNS"]
 
-#: Right-hand sides per CHOLMOD solve call: more columns are solved in chunks of this
-#: many.  Per column on the default S (one thread; docs/performance.md): 0.27 ms in
-#: chunks of 8–16, 0.43 ms in one call of 128–512 columns (0.074 against 0.154 ms on the
-#: symmetric mirror half); the chunk's right-hand sides and solution stay in cache.
-SOLVE_COLUMNS = 16
+#: Real columns from which a symmetric positive definite solve goes through the compiled
+#: substitutions instead of CHOLMOD.  Per column on the default S and its mirror halves
+#: (one thread, docs/performance.md): with 8 columns CHOLMOD 0.31 / 0.081 / 0.127 ms
+#: against 0.59 / 0.076 / 0.17 ms, with 16 columns 0.32 / 0.081 / 0.13 ms against
+#: 0.37 / 0.052 / 0.11 ms, with 400 columns 0.47 / 0.12 / 0.20 ms against
+#: 0.35 / 0.066 / 0.12 ms.
+MANY_COLUMNS = 16
 
 
 class Factor:
@@ -41,7 +48,8 @@ class Factor:
     Attributes
     ----------
     kind : str
-        ``cholesky`` (sparse SPD, CHOLMOD), ``superlu`` (sparse) or ``dense_lu``.
+        ``cholesky`` (sparse SPD: CHOLMOD, and the compiled substitutions for many
+        columns), ``superlu`` (sparse) or ``dense_lu``.
     n : int
         Order of A.
     """
@@ -90,26 +98,22 @@ def _cholesky(A: sp.spmatrix) -> Factor | None:
     except ValueError:           # not positive definite
         return None
 
+    many = []                    # the compiled-substitution factor, formed when first needed
+
     def solve(b: np.ndarray) -> np.ndarray:
+        if b.shape[1] >= MANY_COLUMNS:
+            if not many:
+                many.append(sparse_spd_lu(csr))
+            if many[0] is not None:
+                return many[0].solve(b)
         x = np.empty_like(b)
         if b.shape[1] == 1:
             solver.solve(b[:, 0], x[:, 0])
-        elif b.shape[1] <= SOLVE_COLUMNS:
-            solver.solve(b, x)
         else:
-            _chunked(solver, b, x)
+            solver.solve(b, x)
         return x
 
     return Factor("cholesky", n, solve)
-
-
-def _chunked(solver, b: np.ndarray, x: np.ndarray) -> None:
-    """x = A⁻¹ b by calls of :data:`SOLVE_COLUMNS` contiguous columns."""
-    for lo in range(0, b.shape[1], SOLVE_COLUMNS):      # cache-sized column chunks
-        part = np.ascontiguousarray(b[:, lo:lo + SOLVE_COLUMNS])
-        out = np.empty_like(part)
-        solver.solve(part, out)
-        x[:, lo:lo + SOLVE_COLUMNS] = out
 
 
 def _is_symmetric(A: sp.spmatrix) -> bool:

@@ -109,3 +109,37 @@ def test_spmm_applies_a_real_sparse_matrix_to_complex_columns_exactly():
     for x in (X, X[:, 0], X[:, ::2], np.asfortranarray(X)):
         assert np.array_equal(spmm(A, x), A @ x)
     assert np.array_equal(spmm(A, X.real), A @ X.real)
+
+
+def test_internal_force_equals_the_two_sparse_products():
+    """The compiled −(wu K u + wv C v) equals SciPy's products for many real columns, with
+    wv = 0 skipping C, and falls back for one column and complex columns."""
+    from modaltsb.solvers.products import internal_force
+    rng = np.random.default_rng(7)
+    K = _spd(n=80, seed=1)
+    C = sp.csr_matrix(0.01 * K + sp.diags(rng.random(80)))
+    u, v = rng.standard_normal((80, 9)), rng.standard_normal((80, 9))
+    for wu, wv in ((1.0, 1.0), (0.5, 0.0), (1.0, 2.5)):
+        ref = -(wu * (K @ u) + wv * (C @ v))
+        assert np.abs(internal_force(K, C, wu, u, wv, v) - ref).max() <= 1e-13 * np.abs(ref).max()
+    uc = u + 1j * v
+    for x, y in ((u[:, :1], v[:, :1]), (uc, uc)):
+        ref = -(K @ x + C @ y)
+        assert np.abs(internal_force(K, C, 1.0, x, 1.0, y) - ref).max() <= 1e-13 * np.abs(ref).max()
+
+
+def test_spread_add_adds_the_transposed_contact_rows_in_place():
+    """ContactRows.spread_add(F, out, s) = out + s Bᵀ F on a real model's rows."""
+    import modaltsb.solvers.deterministic as det
+    from modaltsb.case import load_case
+
+    from cases import ONE_SPAN
+    rs = det.setup(load_case(overrides={**ONE_SPAN, "reduction.method": "none",
+                                        "analysis.duration": 0.3}))
+    rows = rs.model.contact(0.05)
+    rng = np.random.default_rng(8)
+    F = rng.standard_normal((rows.n_r, 6))
+    out = rng.standard_normal((rows.n_q, 6))
+    ref = out - 2.0 * (rows.B.T @ F)
+    assert rows.spread_add(F, out, -2.0) is out
+    assert np.abs(out - ref).max() <= 1e-13 * np.abs(ref).max()

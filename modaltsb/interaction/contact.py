@@ -169,6 +169,34 @@ class ContactRows:
                                      minlength=self.n_q) for j in range(F.shape[1])], 1)
 
 
+    def spread_add(self, F: np.ndarray, out: np.ndarray, scale: float = 1.0) -> np.ndarray:
+        """out += scale · Bᵀ F in place, touching only the coordinates the rows read.
+
+        Parameters
+        ----------
+        F : ndarray (n_r, n_col)
+            Force at each input along its row [N].
+        out : ndarray (n_q, n_col)
+            Generalised forces to add to (same dtype kind as F or wider).
+        scale : float
+            Factor on Bᵀ F.
+
+        Returns
+        -------
+        ndarray
+            ``out``.
+        """
+        if self.dense is not None or F.ndim != 2:
+            out += scale * self.spread(F)
+            return out
+        n_r, k = self.cols.shape
+        touched, row = np.unique(self.cols.reshape(-1), return_inverse=True)
+        Bt = sp.csr_matrix((scale * self.vals[0].reshape(-1),
+                            (row.reshape(-1), np.repeat(np.arange(n_r), k))),
+                           shape=(len(touched), n_r))      # Bᵀ on the touched rows
+        out[touched] += Bt @ F
+        return out
+
 class ContactReader:
     """Reads the contact rows of a fixed set of inputs at any positions.
 

@@ -45,6 +45,7 @@ from modaltsb.solvers.compliance import Compliance
 from modaltsb.solvers.factor import factorize
 from modaltsb.solvers.mirror import excitation_parity
 from modaltsb.solvers.newmark import Scheme
+from modaltsb.solvers.products import internal_force
 from modaltsb.solvers.system import (
     CoupledModel,
     Excitation,
@@ -64,7 +65,6 @@ from modaltsb.solvers.system import (
     step_irregularity,
     total_inputs,
     vehicle_terms,
-    weighted,
 )
 from modaltsb.threads import blas_threads
 
@@ -107,16 +107,18 @@ def _residual(model, rows, gamma, irr, wu, wv, wa, u_s, v_s, a_s, u_v, v_v, a_v)
     F_r, g_v = vehicle_terms(model, gamma, ra + rdd_irr, rv + rd_irr, re, ru + r_irr,
                               wa, wv, wu, a_v, v_v, u_v)
     if model.n_s:
-        g_s = rows.spread(F_r) - weighted(wv, model.C_s, v_s) - weighted(wu, model.K_s, u_s)
+        g_s = internal_force(model.K_s, model.C_s, wu, u_s, wv, v_s)
+        rows.spread_add(F_r, g_s)
         if wa:
-            g_s = g_s - wa * spmm(model.M_s, a_s)
+            g_s -= wa * spmm(model.M_s, a_s)
     else:
         g_s = np.zeros((0, len(gamma)))
     return g_s, g_v
 
 
 def _eliminate(model, rows, comp: Compliance | None, S_s_lu, ops: SmallOps, g_s, g_v):
-    """Solve (cm M + cc C + ck K) [x_s; x_v] = [g_s; g_v] of the coupled system.
+    """Solve (cm M + cc C + ck K) [x_s; x_v] = [g_s; g_v] of the coupled system (g_s is
+    overwritten).
 
     With μ = X p + Y a_v (n_r unknowns), p = p0 − G μ and a_v = S_v⁻¹ (g_v − W p):
     (I + X G − Y S_v⁻¹ W G) μ = X p0 + Y S_v⁻¹ (g_v − W p0)."""
@@ -137,7 +139,7 @@ def _eliminate(model, rows, comp: Compliance | None, S_s_lu, ops: SmallOps, g_s,
     if comp is None:
         x_s = x0 - Z @ mu
     else:                            # a second solve: cheaper than the cached columns
-        x_s = S_s_lu.solve(g_s - rows.spread(mu))
+        x_s = S_s_lu.solve(rows.spread_add(mu, g_s, -1.0))       # g_s is spent here
     return x_s, x_v
 
 

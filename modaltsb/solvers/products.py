@@ -1,0 +1,76 @@
+"""The structural internal force of many columns, −(w_u K u + w_v C v), in one pass.
+
+Every step of the sparse stepper forms K u and C v for all its columns.  Two SciPy products
+and the sums write three state-sized arrays and read two more; the compiled kernel below
+walks the rows of K and C once, accumulates each output row in a buffer of one row, and
+writes it once.  On the symmetric mirror half of the default FE model (9 566 rows, 62 638
+entries in K, 62 800 in C) with 401 real columns it takes 15 ms against 36 ms for
+``-(K @ u) - (C @ v)`` (one thread; docs/performance.md).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import scipy.sparse as sp
+
+from modaltsb.solvers.system import spmm
+
+__all__ = ["internal_force"]
+
+
+@numba.njit(cache=True, nogil=True)
+def _internal(Kp, Ki, Kx, wu, u, Cp, Ci, Cx, wv, v, out):  # pragma: no cover
+    """out = −(wu K u + wv C v) by rows (CSR K and C; wv = 0 skips C)."""
+    n, k = u.shape
+    acc = np.empty(k)
+    for i in range(n):
+        for c in range(k):
+            acc[c] = 0.0
+        for p in range(Kp[i], Kp[i + 1]):
+            j = Ki[p]
+            a = wu * Kx[p]
+            for c in range(k):
+                acc[c] -= a * u[j, c]
+        if wv != 0.0:
+            for p in range(Cp[i], Cp[i + 1]):
+                j = Ci[p]
+                a = wv * Cx[p]
+                for c in range(k):
+                    acc[c] -= a * v[j, c]
+        for c in range(k):
+            out[i, c] = acc[c]
+
+
+def _fits(A, x) -> bool:
+    return (sp.isspmatrix_csr(A) and A.dtype == np.float64 and x.ndim == 2
+            and x.dtype == np.float64 and x.flags.c_contiguous and x.shape[1] > 1)
+
+
+def internal_force(K, C, wu: float, u: np.ndarray, wv: float, v: np.ndarray) -> np.ndarray:
+    """−(wu K u + wv C v), with no product formed for a zero weight.
+
+    Parameters
+    ----------
+    K, C : sparse or dense matrix (n, n)
+        Stiffness and damping.
+    wu, wv : float
+        Weights (1 in a step; wv = 0 for the static start).
+    u, v : ndarray (n,) or (n, k)
+        Displacement and velocity columns (real or complex).
+
+    Returns
+    -------
+    ndarray
+        Of u's shape; a new array.
+    """
+    if wu and _fits(K, u) and (not wv or (_fits(C, v) and v.shape == u.shape)):
+        out = np.empty_like(u)
+        Cm = C if wv else K                        # unused when wv = 0
+        _internal(K.indptr, K.indices, K.data, float(wu), u, Cm.indptr, Cm.indices,
+                  Cm.data, float(wv), v if wv else u, out)
+        return out
+    out = -wu * spmm(K, u) if wu else np.zeros_like(u)
+    if wv:
+        out -= wv * spmm(C, v)
+    return out

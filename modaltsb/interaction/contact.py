@@ -186,8 +186,8 @@ class ContactRows:
         ndarray
             ``out``.
         """
-        if self.dense is not None or F.ndim != 2:
-            out += scale * self.spread(F)
+        if self.dense is not None or F.ndim != 2 or F.shape[1] <= 4:
+            out += scale * self.spread(F)                 # few columns: bincount rows
             return out
         n_r, k = self.cols.shape
         touched, row = np.unique(self.cols.reshape(-1), return_inverse=True)

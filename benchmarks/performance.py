@@ -136,8 +136,10 @@ TWO_SPAN_PEM_MODAL = {**TWO_SPAN_PEM, "reduction.system_modes": "truncated",
                       "reduction.system_residual": "static",
                       "reduction.system_cutoff_hz": 500.0}
 
-#: Targets whose structure's reduction is cached before the timed run.
-WARM = {"hslm-modal"}
+#: Targets run once before the timed run in the same process, as every point of a sweep
+#: after its first: the structure's reduction cached, and the compiled kernels loaded
+#: (numba's first call in a process costs about 0.3-0.9 s; docs/performance.md).
+WARM = {"hslm", "hslm-modal"}
 
 #: key: (description, overrides, target seconds, target MB or None, fraction of the
 #: crossing run when not --full; 0: always whole)
@@ -154,7 +156,7 @@ TARGETS = {
     "two-span-pem": ("2-span one-motor-car PEM", TWO_SPAN_PEM, 60.0, None, 0.05),
     "two-span-pem-modal": ("2-span one-motor-car PEM, system modes to 500 Hz",
                            TWO_SPAN_PEM_MODAL, 60.0, None, 0.05),
-    "hslm": ("HSLM-A1 over 9 spans, exact FE", HSLM, 1.0, None, 0.0),
+    "hslm": ("HSLM-A1 over 9 spans, exact FE (warm)", HSLM, 1.0, None, 0.0),
     "hslm-modal": ("HSLM-A1 over 9 spans, system modes to 500 Hz (cached)", HSLM_MODAL, 1.0,
                    None, 0.0),
 }

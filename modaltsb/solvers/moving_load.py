@@ -34,8 +34,10 @@ import scipy.sparse as sp
 
 from modaltsb.errors import SolverError
 from modaltsb.solvers.factor import factorize
+from modaltsb.solvers.moving_load_steps import CompiledSteps
 from modaltsb.solvers.newmark import Scheme
 from modaltsb.solvers.system import CoupledModel, predictor_coefficients, small_ops
+from modaltsb.solvers.triangular import sparse_spd_lu
 from modaltsb.threads import blas_threads
 
 __all__ = ["is_moving_load", "LoadHistory", "integrate_loads"]
@@ -179,6 +181,7 @@ def _integrate(model, gam, dt, n_steps, scheme, A_u, A_a, progress):
         if progress is not None:
             progress(n_steps, n_steps)
         return _checked(LoadHistory(t, Yu, Ya))
+    compiled = None
     if all(d is not None for d in diag):
         m, c, k = (d[:, None] for d in diag)
         step = _DiagonalStep(m, c, k, cm * m + cc * c + ck * k, am)
@@ -190,21 +193,32 @@ def _integrate(model, gam, dt, n_steps, scheme, A_u, A_a, progress):
             return g / m
     else:
         M, C, K = (sp.csr_matrix(X) if sp.issparse(X) else np.asarray(X) for X in (M, C, K))
-        S_lu = factorize(cm * M + cc * C + ck * K)
+        S = cm * M + cc * C + ck * K
+        S_lu = factorize(S)
         step = _SparseStep(M, C, K, S_lu, am)
         K_solve, M_solve = factorize(K).solve, factorize(M).solve
+        tri = sparse_spd_lu(S) if all(sp.issparse(X) for X in (M, C, K)) else None
+        if tri is not None:          # the whole chunk of steps in one compiled call
+            compiled = CompiledSteps(M, C, K, tri, (c_uv, c_ua, c_va, af, am, bu, bv))
     # static equilibrium at t = 0, then a_0 from the equation of motion (as the general
     # stepper: K u = F γ, M a = F γ − K u)
     F0 = forces(np.zeros(1))[0][:, None] * gam[None, :]
-    u = np.asarray(K_solve(F0), dtype=float)
+    u = np.array(K_solve(F0), dtype=float, order="C")
     v = np.zeros_like(u)
-    a = np.asarray(M_solve(F0 - step.K_apply(u)), dtype=float)
+    a = np.array(M_solve(F0 - step.K_apply(u)), dtype=float, order="C")
     Yu = np.empty((n_steps + 1, A_u.shape[0], n_col))
     Ya = np.empty((n_steps + 1, A_a.shape[0], n_col))
     Yu[0], Ya[0] = A_u @ u, A_a @ a
     for n0 in range(1, n_steps + 1, chunk):
         n1 = min(n_steps + 1, n0 + chunk)
         Fw = forces(t[n0:n1] - af * dt)                    # (chunk, n_s)
+        if compiled is not None:
+            U, Acc = compiled.run(Fw, gam, u, v, a)
+            Yu[n0:n1], Ya[n0:n1] = _apply(A_u, U), _apply(A_a, Acc)
+            _checked(LoadHistory(t[n0:n1], Yu[n0:n1], Ya[n0:n1]), first=n0)
+            if progress is not None:
+                progress(n1 - 1, n_steps)
+            continue
         U = np.empty((n1 - n0, n_s, n_col))
         Acc = np.empty_like(U)
         for i in range(n1 - n0):

@@ -53,6 +53,27 @@ def _upper(Up, Ui, Ux, dinv, w):  # pragma: no cover
 
 
 @numba.njit(cache=True, nogil=True)
+def _lower1(Lp, Li, Lx, w):  # pragma: no cover
+    """:func:`_lower` for one column (w of shape (n,)): a scalar accumulator per row, so
+    that the row's updates do not wait on a store and reload of w[i]."""
+    for i in range(w.shape[0]):
+        s = w[i]
+        for p in range(Lp[i], Lp[i + 1]):
+            s -= Lx[p] * w[Li[p]]
+        w[i] = s
+
+
+@numba.njit(cache=True, nogil=True)
+def _upper1(Up, Ui, Ux, dinv, w):  # pragma: no cover
+    """:func:`_upper` for one column (w of shape (n,))."""
+    for i in range(w.shape[0] - 1, -1, -1):
+        s = w[i]
+        for p in range(Up[i], Up[i + 1]):
+            s -= Ux[p] * w[Ui[p]]
+        w[i] = s * dinv[i]
+
+
+@numba.njit(cache=True, nogil=True)
 def _substitute(Lp, Li, Lx, Up, Ui, Ux, dinv, q_in, q_out, b, x, chunk):  # pragma: no cover
     """x = P_c U⁻¹ L⁻¹ P_r b, in chunks of ``chunk`` columns.
 

@@ -143,3 +143,33 @@ def test_spread_add_adds_the_transposed_contact_rows_in_place():
     ref = out - 2.0 * (rows.B.T @ F)
     assert rows.spread_add(F, out, -2.0) is out
     assert np.abs(out - ref).max() <= 1e-13 * np.abs(ref).max()
+
+
+def test_staged_solves_equal_two_full_solves():
+    """StagedSolve: the contact rows of S⁻¹ g and then S⁻¹ (g − Bᵀ μ) equal two full
+    solves with the rows applied, on a model's half and whole S (several chunks of
+    columns, the last one short)."""
+    import modaltsb.solvers.deterministic as det
+    from modaltsb.case import load_case
+    from modaltsb.solvers import triangular
+
+    from cases import ONE_SPAN
+    rs = det.setup(load_case(overrides={**ONE_SPAN, "reduction.method": "none",
+                                        "analysis.duration": 0.3}))
+    model = rs.model
+    rng = np.random.default_rng(9)
+    k = 2 * triangular.CHUNK + 5
+    for m in (model, model.mirror.half(model, 1), model.mirror.half(model, -1)):
+        S = (m.M_s + 2e-4 * m.C_s + 1e-7 * m.K_s).tocsr()
+        f = factorize(S)
+        rows = m.contact(0.17)
+        g = rng.standard_normal((m.n_s, k))
+        mu = rng.standard_normal((rows.n_r, k))
+        p_ref = rows.read(f.solve(g))
+        x_ref = f.solve(rows.spread_add(mu, g.copy(), -1.0))
+        staged = f.start(g)
+        assert staged is not None and f.start(g[:, :4]) is None
+        p = staged.read(rows)
+        assert np.abs(p - p_ref).max() <= 1e-13 * np.abs(p_ref).max()
+        x = staged.finish(rows, mu)
+        assert np.abs(x - x_ref).max() <= 1e-13 * np.abs(x_ref).max()

@@ -133,6 +133,10 @@ def _eliminate(model, rows, comp: Compliance | None, S_s_lu, ops: SmallOps, g_s,
     else:
         Z = S_s_lu.solve(_dense(rows.B.T))
         G = np.asarray(rows.read(Z))
+    staged = None if comp is None or rows.cols is None else S_s_lu.start(g_s)
+    if staged is not None:           # S⁻¹ g at the contact rows only, then S⁻¹ (g − Bᵀ μ)
+        mu, x_v = contact_solve(model, ops, G, staged.read(rows), g_v)
+        return staged.finish(rows, mu), x_v
     x0 = S_s_lu.solve(g_s)
     p0 = rows.read(x0)
     mu, x_v = contact_solve(model, ops, G, p0, g_v)

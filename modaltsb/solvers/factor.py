@@ -54,8 +54,27 @@ class Factor:
         Order of A.
     """
 
-    def __init__(self, kind: str, n: int, solve_real) -> None:
-        self.kind, self.n, self._solve_real = kind, n, solve_real
+    def __init__(self, kind: str, n: int, solve_real, start=None) -> None:
+        self.kind, self.n, self._solve_real, self._start = kind, n, solve_real, start
+
+    def start(self, b: np.ndarray):
+        """The staged solves of a step (:class:`~modaltsb.solvers.triangular.StagedSolve`)
+        for real right-hand sides b, or None where this factor has none (fewer than
+        :data:`MANY_COLUMNS` columns, complex columns, no compiled factor).
+
+        Parameters
+        ----------
+        b : ndarray (n, k)
+            Right-hand sides.
+
+        Returns
+        -------
+        StagedSolve or None
+        """
+        if (self._start is None or b.ndim != 2 or b.shape[1] < MANY_COLUMNS
+                or b.dtype != np.float64):
+            return None
+        return self._start(np.ascontiguousarray(b))
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         """A⁻¹ b for b of shape (n,) or (n, k), real or complex.
@@ -100,12 +119,18 @@ def _cholesky(A: sp.spmatrix) -> Factor | None:
 
     many = []                    # the compiled-substitution factor, formed when first needed
 
+    def compiled():
+        if not many:
+            many.append(sparse_spd_lu(csr))
+        return many[0]
+
+    def start(b: np.ndarray):
+        f = compiled()
+        return None if f is None else f.start(b)
+
     def solve(b: np.ndarray) -> np.ndarray:
-        if b.shape[1] >= MANY_COLUMNS:
-            if not many:
-                many.append(sparse_spd_lu(csr))
-            if many[0] is not None:
-                return many[0].solve(b)
+        if b.shape[1] >= MANY_COLUMNS and compiled() is not None:
+            return many[0].solve(b)
         x = np.empty_like(b)
         if b.shape[1] == 1:
             solver.solve(b[:, 0], x[:, 0])
@@ -113,7 +138,7 @@ def _cholesky(A: sp.spmatrix) -> Factor | None:
             solver.solve(b, x)
         return x
 
-    return Factor("cholesky", n, solve)
+    return Factor("cholesky", n, solve, start)
 
 
 def _is_symmetric(A: sp.spmatrix) -> bool:

@@ -19,7 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-__all__ = ["CHUNK", "TriangularFactor", "sparse_spd_lu"]
+__all__ = ["CHUNK", "TriangularFactor", "StagedSolve", "sparse_spd_lu"]
 
 #: Columns per sweep of the substitutions (real columns: a complex one counts twice).
 CHUNK = 128
@@ -129,6 +129,37 @@ class TriangularFactor:
         self._q_in = np.argsort(lu.perm_r).astype(np.int64)
         self._q_out = np.argsort(lu.perm_c).astype(np.int64)
         self.positive = bool(np.all(diag > 0))
+        # for the staged solves: the factor row of each coordinate (as read by b and as
+        # written to x), L's pattern by columns, a visit mark and reused chunk buffers
+        self._pin = np.argsort(self._q_in).astype(np.int64)
+        self._pos = np.argsort(self._q_out).astype(np.int64)
+        Lt = L.tocsc()
+        self._Lt = (Lt.indptr.astype(np.int64), Lt.indices.astype(np.int64))
+        self._mark = np.zeros(self.n, np.int64)
+        self._stamp = 0
+        self._buffers: dict = {}
+
+    def _buffer(self, name: str, shape: tuple) -> np.ndarray:
+        """A scratch array kept between steps (fresh pages cost more than the kernels)."""
+        buf = self._buffers.get(name)
+        if buf is None or buf.shape != shape:
+            buf = self._buffers[name] = np.empty(shape)
+        return buf
+
+    def start(self, b: np.ndarray) -> "StagedSolve":
+        """The staged solves of a step for right-hand sides b (n, k): the forward
+        substitution now, then :meth:`StagedSolve.read` and :meth:`StagedSolve.finish`.
+
+        Parameters
+        ----------
+        b : ndarray (n, k)
+            Right-hand sides (float64, C-contiguous).
+
+        Returns
+        -------
+        StagedSolve
+        """
+        return StagedSolve(self, b)
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         """A⁻¹ b for real b of shape (n, k), C-ordered.
@@ -169,3 +200,210 @@ def sparse_spd_lu(A: sp.spmatrix) -> TriangularFactor | None:
     if not f.positive or not np.array_equal(np.sort(lu.perm_r), np.arange(f.n)):
         return None
     return f
+
+
+# ---------------------------------------------------------------------- staged solves
+# A step needs S⁻¹ g only at the contact rows (p0 = B̂ S⁻¹ g) and then S⁻¹ (g − Bᵀ μ) in
+# full.  With w = L⁻¹ P_r g kept, the first needs the backward substitution on the rows
+# that the contact rows reach through U only, and the second changes w only on the rows
+# that Bᵀ μ reaches through L: 16-33 % of the rows on the default model's halves
+# (docs/performance.md).  The columns are held in chunks, (n_chunks, n, m) C-ordered, so
+# that each kernel sweeps contiguous rows of one chunk.
+
+
+@numba.njit(cache=True, nogil=True)
+def _reach(ptr, idx, start, mark, stamp):  # pragma: no cover
+    """The rows reachable from ``start`` through the pattern (ptr, idx), sorted; marks
+    them with ``stamp``."""
+    stack = np.empty(len(mark), np.int64)
+    out = np.empty(len(mark), np.int64)
+    top = 0
+    n_out = 0
+    for s in start:
+        if mark[s] != stamp:
+            mark[s] = stamp
+            stack[top] = s
+            top += 1
+    while top:
+        top -= 1
+        i = stack[top]
+        out[n_out] = i
+        n_out += 1
+        for p in range(ptr[i], ptr[i + 1]):
+            j = idx[p]
+            if mark[j] != stamp:
+                mark[j] = stamp
+                stack[top] = j
+                top += 1
+    return np.sort(out[:n_out])
+
+
+@numba.njit(cache=True, nogil=True)
+def _forward_staged(Lp, Li, Lx, q_in, b, w):  # pragma: no cover
+    """w[c] = L⁻¹ (P_r b) for each chunk c of columns."""
+    n_ch, n, m = w.shape
+    k = b.shape[1]
+    for ch in range(n_ch):
+        wc = w[ch]
+        c0 = ch * m
+        mm = min(m, k - c0)
+        for i in range(n):
+            src = q_in[i]
+            for c in range(mm):
+                wc[i, c] = b[src, c0 + c]
+            for c in range(mm, m):
+                wc[i, c] = 0.0
+        _lower(Lp, Li, Lx, wc)
+
+
+@numba.njit(cache=True, nogil=True)
+def _backward_rows(Up, Ui, Ux, dinv, rows, w, z):  # pragma: no cover
+    """z = U⁻¹ w on ``rows`` (ascending, closed under U's pattern), in descending order."""
+    n_ch, n, m = w.shape
+    for ch in range(n_ch):
+        wc, zc = w[ch], z[ch]
+        for t in range(len(rows) - 1, -1, -1):
+            i = rows[t]
+            for c in range(m):
+                zc[i, c] = wc[i, c]
+            for p in range(Up[i], Up[i + 1]):
+                j = Ui[p]
+                v = Ux[p]
+                for c in range(m):
+                    zc[i, c] -= v * zc[j, c]
+            d = dinv[i]
+            for c in range(m):
+                zc[i, c] *= d
+
+
+@numba.njit(cache=True, nogil=True)
+def _read_rows(z, pos, cols, vals, out):  # pragma: no cover
+    """out[d n_r + r] = Σ_j vals[d, r, j] z[pos[cols[r, j]]] (contact rows on z)."""
+    n_ch, n, m = z.shape
+    n_d, n_r, kp = vals.shape
+    k = out.shape[1]
+    for d in range(n_d):
+        for r in range(n_r):
+            o = d * n_r + r
+            for c in range(k):
+                out[o, c] = 0.0
+            for j in range(kp):
+                v = vals[d, r, j]
+                if v == 0.0:
+                    continue
+                i = pos[cols[r, j]]
+                for c in range(k):
+                    out[o, c] += v * z[c // m, i, c % m]
+
+
+@numba.njit(cache=True, nogil=True)
+def _subtract_spread(Lp, Li, Lx, rows, mark, stamp, pin, cols, vals0, mu, w, d):  # pragma: no cover
+    """w ← w − L⁻¹ P_r Bᵀ μ, on ``rows`` (ascending: the rows Bᵀ μ reaches through L,
+    marked ``stamp``); d is scratch."""
+    n_ch, n, m = w.shape
+    n_r, kp = cols.shape
+    k = mu.shape[1]
+    for ch in range(n_ch):
+        dc = d[ch]
+        for i in rows:
+            for c in range(m):
+                dc[i, c] = 0.0
+    for r in range(n_r):                      # d = P_r Bᵀ μ
+        for j in range(kp):
+            v = vals0[r, j]
+            if v == 0.0:
+                continue
+            i = pin[cols[r, j]]
+            for c in range(k):
+                d[c // m, i, c % m] += v * mu[r, c]
+    for ch in range(n_ch):                    # d ← L⁻¹ d on the rows, w ← w − d
+        dc, wc = d[ch], w[ch]
+        for i in rows:
+            for p in range(Lp[i], Lp[i + 1]):
+                j = Li[p]
+                if mark[j] == stamp:
+                    v = Lx[p]
+                    for c in range(m):
+                        dc[i, c] -= v * dc[j, c]
+            for c in range(m):
+                wc[i, c] -= dc[i, c]
+
+
+@numba.njit(cache=True, nogil=True)
+def _backward_staged(Up, Ui, Ux, dinv, q_out, w, x):  # pragma: no cover
+    """x = P_c U⁻¹ w (w overwritten)."""
+    n_ch, n, m = w.shape
+    k = x.shape[1]
+    for ch in range(n_ch):
+        wc = w[ch]
+        _upper(Up, Ui, Ux, dinv, wc)
+        c0 = ch * m
+        mm = min(m, k - c0)
+        for i in range(n):
+            dst = q_out[i]
+            for c in range(mm):
+                x[dst, c0 + c] = wc[i, c]
+
+
+class StagedSolve:
+    """The two solves of a step with one factor: S⁻¹ g at the contact rows, then
+    S⁻¹ (g − Bᵀ μ) in full (module section "staged solves").
+
+    Made by :meth:`TriangularFactor.start`; the forward substitution of g is done there.
+    """
+
+    def __init__(self, f: "TriangularFactor", b: np.ndarray) -> None:
+        self.f = f
+        n, k = b.shape
+        n_ch = -(-k // CHUNK)
+        m = -(-k // n_ch)
+        self.k = k
+        self.w = f._buffer("w", (n_ch, n, m))
+        _forward_staged(*f._L, f._q_in, b, self.w)
+
+    def read(self, rows) -> np.ndarray:
+        """[B; B'; B''] S⁻¹ g: the contact rows applied to the first solve.
+
+        Parameters
+        ----------
+        rows : ContactRows
+            The step's contact rows (padded columns and values).
+
+        Returns
+        -------
+        ndarray (3 n_r, k)
+        """
+        f = self.f
+        start = f._pos[np.unique(rows.cols[np.any(rows.vals != 0.0, axis=0)])]
+        f._stamp += 1
+        need = _reach(*f._U[:2], start, f._mark, f._stamp)
+        z = f._buffer("z", self.w.shape)
+        _backward_rows(*f._U, f._dinv, need, self.w, z)
+        out = np.empty((3 * rows.n_r, self.k))
+        _read_rows(z, f._pos, rows.cols, rows.vals, out)
+        return out
+
+    def finish(self, rows, mu: np.ndarray) -> np.ndarray:
+        """S⁻¹ (g − Bᵀ μ) in full.
+
+        Parameters
+        ----------
+        rows : ContactRows
+            The step's contact rows.
+        mu : ndarray (n_r, k)
+            The contact unknowns.
+
+        Returns
+        -------
+        ndarray (n, k)
+        """
+        f = self.f
+        start = f._pin[np.unique(rows.cols[rows.vals[0] != 0.0])]
+        f._stamp += 1
+        reach = _reach(f._Lt[0], f._Lt[1], start, f._mark, f._stamp)
+        d = f._buffer("z", self.w.shape)
+        _subtract_spread(*f._L, reach, f._mark, f._stamp, f._pin, rows.cols, rows.vals[0],
+                         np.ascontiguousarray(mu, dtype=float), self.w, d)
+        x = np.empty((f.n, self.k))
+        _backward_staged(*f._U, f._dinv, f._q_out, self.w, x)
+        return x

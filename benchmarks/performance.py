@@ -8,8 +8,9 @@ hslm, hslm-modal, scaling-cars, scaling-wavenumbers, flops.
 Every run happens in a fresh child process, so that its peak memory (``ru_maxrss`` of the
 child, from the OS) is its own; wall times are medians over ``--repeat`` runs.  Without
 ``--full`` the long targets (the default case's crossing, PEM, Monte Carlo) run over a
-short stretch of the crossing (``analysis.duration``) and the printed time is the setup
-plus the measured cost per step times the steps of the whole crossing, marked
+short stretch of the crossing (``analysis.duration``) and the printed time is that run's
+wall time plus the time loop's cost per step (measured from the run's progress calls, its
+first quarter left out) times the remaining steps of the whole crossing, marked
 ``(extrapolated)``; with ``--full`` they run whole.  The dgemm rate of this machine (one
 thread, n = 2000) is measured in the same run and printed first; ``flops`` prints the flop
 rates of the time loop's kernels (the structural solves with 400 columns, whole and on
@@ -38,17 +39,25 @@ if spec.get("warm"):          # the structure's reduction cached, as in a sweep
     modaltsb.run(case, cache)
 stamps = []
 t0 = time.perf_counter()
-ds = modaltsb.run(case, cache, progress=lambda n, N: stamps.append(time.perf_counter()))
+ds = modaltsb.run(case, cache,
+                  progress=lambda n, N: stamps.append((time.perf_counter(), n, N)))
 wall = time.perf_counter() - t0
-skip = min(10, len(stamps) // 4)     # the first steps cache the compliance under the train
-loop_ms = (1e3 * (stamps[-1] - stamps[skip]) / (len(stamps) - 1 - skip)
-           if len(stamps) > skip + 1 else None)
+steps = int(ds.sizes["time"]) - 1
+# the time loop's cost per crossing step from the progress calls (n of N: block steps with
+# PEM and Monte Carlo, polled from the workers), the first quarter left out: the first
+# steps of a block cache the compliance under the train
+step_s = None
+if stamps and steps:
+    N = stamps[-1][2]
+    late = [s for s in stamps if s[1] >= N / 4]
+    if len(late) >= 2 and late[-1][1] > late[0][1]:
+        step_s = ((late[-1][0] - late[0][0]) / (late[-1][1] - late[0][1])) * N / steps
 full_steps = None
 if spec.get("full_case") is not None:
     full = modaltsb.load_case(overrides=spec["full_case"])
     rs = setup(full)
     full_steps = rs.n_steps
-print(json.dumps({"wall_s": wall, "steps": int(ds.sizes["time"]) - 1, "loop_ms": loop_ms,
+print(json.dumps({"wall_s": wall, "steps": steps, "step_s": step_s,
                   "full_steps": full_steps,
                   "coordinates": int(ds.attrs.get("n_structural_coordinates", 0)),
                   "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
@@ -184,14 +193,16 @@ def measure(name: str, full: bool, repeat: int) -> dict:
     row = dict(runs[0], wall_s=wall, name=name, target_s=t_target, target_mb=mb_target,
                extrapolated=extrapolated)
     if extrapolated:
-        # setup once, steps in proportion: a short second run separates the two
-        half = dict(short, **{"analysis.duration": short["analysis.duration"] / 2})
-        h = statistics.median(_child(half)["wall_s"] for _ in range(repeat))
-        per_step = (wall - h) / (runs[0]["steps"] - runs[0]["steps"] // 2)
-        setup_s = max(0.0, wall - per_step * runs[0]["steps"])
+        # the short run as measured, plus the remaining steps at the time loop's rate (from
+        # the progress calls of the short run: a difference of two runs' walls was swamped
+        # by the noise of a long setup such as an eigensolution)
+        if any(r["step_s"] is None for r in runs):
+            raise RuntimeError("too few progress calls to measure the time loop's rate")
+        per_step = statistics.median(r["step_s"] for r in runs)
+        steps = runs[0]["steps"]
         row["per_step_ms"] = 1e3 * per_step
-        row["setup_s"] = setup_s
-        row["estimate_s"] = setup_s + per_step * runs[0]["full_steps"]
+        row["setup_s"] = max(0.0, wall - per_step * steps)
+        row["estimate_s"] = wall + per_step * (runs[0]["full_steps"] - steps)
     return row
 
 
@@ -222,22 +233,18 @@ SCALING = {
 }
 
 
-def per_step(overrides: dict, steps: int, repeat: int, loop: bool = False) -> float:
-    """Cost of one time step [s] of a case, median over ``repeat``: with ``loop``, the
-    mean step of the time loop of one run of ``steps`` steps (from its progress calls,
-    the first steps left out); otherwise the difference of two short runs (``steps`` and
-    2 ``steps`` steps), so that the setup cancels (PEM: progress counts the steps of all
-    blocks)."""
+def per_step(overrides: dict, steps: int, repeat: int) -> float:
+    """Cost of one time step [s] of a case, median over ``repeat`` runs of ``steps``
+    steps: the time loop's rate from each run's progress calls (the first quarter left
+    out; PEM: the steps of all blocks, so the cost of one crossing step)."""
     import modaltsb
     from modaltsb.solvers.deterministic import time_step
     dt = time_step(modaltsb.load_case(overrides=overrides))
     one = dict(overrides, **{"analysis.duration": steps * dt})
-    if loop:
-        return statistics.median(_child(one)["loop_ms"] for _ in range(repeat)) / 1e3
-    two = dict(overrides, **{"analysis.duration": 2 * steps * dt})
-    a = statistics.median(_child(one)["wall_s"] for _ in range(repeat))
-    b = statistics.median(_child(two)["wall_s"] for _ in range(repeat))
-    return (b - a) / steps
+    rates = [_child(one)["step_s"] for _ in range(repeat)]
+    if any(r is None for r in rates):
+        raise RuntimeError("too few progress calls to measure the time loop's rate")
+    return statistics.median(rates)
 
 
 def scaling(name: str, repeat: int) -> dict:
@@ -248,10 +255,7 @@ def scaling(name: str, repeat: int) -> dict:
     costs = []
     for v in values:
         over = dict(base, **{key: cars[:v] if key == "train.cars" else v})
-        if key == "train.cars":
-            costs.append(per_step(over, 1500, repeat, loop=True))
-        else:
-            costs.append(per_step(over, 20, repeat))
+        costs.append(per_step(over, 1500 if key == "train.cars" else 60, repeat))
     slope = float(np.polyfit(np.log(values), np.log(costs), 1)[0])
     return {"name": name, "label": label, "values": values, "per_step_ms":
             [1e3 * c for c in costs], "slope": slope}

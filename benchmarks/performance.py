@@ -6,7 +6,8 @@ KEY: deterministic, deterministic-cb, pem, monte-carlo, two-span-pem, two-span-p
 hslm, hslm-modal, scaling-cars, scaling-wavenumbers, flops.
 
 Every run happens in a fresh child process, so that its peak memory (``ru_maxrss`` of the
-child, from the OS) is its own; wall times are medians over ``--repeat`` runs.  Without
+child, plus the largest forked worker's times the workers: an upper bound, from the OS) is
+its own; wall times are medians over ``--repeat`` runs.  Without
 ``--full`` the long targets (the default case's crossing, PEM, Monte Carlo) run over a
 short stretch of the crossing (``analysis.duration``) and the printed time is that run's
 wall time plus the time loop's cost per step (measured from the run's progress calls, its
@@ -57,10 +58,17 @@ if spec.get("full_case") is not None:
     full = modaltsb.load_case(overrides=spec["full_case"])
     rs = setup(full)
     full_steps = rs.n_steps
+# this process plus, for each forked worker (blocks of PEM and Monte Carlo), the largest
+# worker's peak: an upper bound, since forked pages are shared
+from modaltsb.threads import resolve_workers
+workers = resolve_workers(case.analysis.workers)
+children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+peak_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+           + (workers * children if children else 0)) / 1024
 print(json.dumps({"wall_s": wall, "steps": steps, "step_s": step_s,
                   "full_steps": full_steps,
                   "coordinates": int(ds.attrs.get("n_structural_coordinates", 0)),
-                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+                  "peak_rss_mb": peak_mb}))
 """
 
 _DGEMM = r"""

@@ -43,24 +43,29 @@ COST = {
                            "mirror parity), 2 x 1.05 ms at 20 616 DOFs"),
     "step_per_input": (18.6e-6, "s", "compliance products and contact system per wheel-rail "
                        "input and step"),
-    "moving_load_step": (4.8e-5, "s", "moving loads, the fixed part of a step (force history, "
-                         "predictors): HSLM-A1 over 9 spans, 576 DOFs, 1.3 s for 16 801 steps "
-                         "with the half of step_per_dof_whole"),
+    "moving_load_step": (1.5e-5, "s", "moving loads, the fixed part of a step (force history, "
+                         "compiled steps): HSLM-A1 over 9 spans, 576 DOFs, 0.8 s for 16 801 "
+                         "steps with the half of step_per_dof_whole, warm (a fresh process "
+                         "adds 0.3-0.9 s to load the compiled kernels)"),
     "cb_step_per_entry": (13.4e-9, "s", "Craig-Bampton dense component blocks, per n^2 of "
                           "the placed components' FE DOFs n (250 ms per step, default case)"),
     "build_per_dof": (5.8e-5, "s", "model build and mirror check, 1.2 s for the default FE "
                       "model"),
     "slot_solve": (3.7e-4, "s", "compliance column of one rail DOF under the train (one "
                    "column of a many-column solve; 0.37 ms over 4 610 columns)"),
-    "column_fe_per_dof": (0.9e-3 / 20616, "s", "exact stepper: solves and sparse products "
-                          "per column and step (0.9 ms at 20 616 DOFs), with the next"),
-    "column_fe_per_input": (0.38e-3 / 128, "s", "exact stepper: contact rows and system "
-                            "per column and step (0.38 ms at 128 inputs); together 1.28 ms, "
-                            "from PEM's 1.15 s per step for 1 601 columns on 2 workers"),
+    "column_fe_per_dof": (0.25e-3 / 20616, "s", "exact stepper: solves and sparse products "
+                          "per column and step on the mirror halves (0.25 ms at 20 616 DOFs), "
+                          "with the next"),
+    "column_fe_per_input": (0.063e-3 / 128, "s", "exact stepper: contact rows and system "
+                            "per column and step (0.063 ms at 128 inputs); together 0.31 ms, "
+                            "from PEM's 0.28-0.30 s per step for 1 601 columns on 2 workers"),
+    "column_fe_whole": (2.2, "1", "solves and products per column on the whole structure "
+                        "(Monte Carlo, a run with a profile) over the mirror halves': Monte "
+                        "Carlo N = 200, 76 ms per step on 2 workers"),
     "column_modal": (0.44e-3, "s", "system-mode stepper per column and step at 4 887 modes "
                      "and 128 inputs (PEM, one worker: 0.70 s per step for 1 601 columns)"),
-    "mc_harmonic": (6.7e-9, "s", "Monte Carlo sample synthesis per input, harmonic and step "
-                    "(N = 200: 1.13 ms against PEM's 0.44 ms per column and step)"),
+    "mc_harmonic": (0.49e-9, "s", "Monte Carlo sample synthesis per input, harmonic and step "
+                    "(10 ms per step for 200 samples, 128 inputs, 4 x 200 harmonics)"),
     "peak_level": (0.19e-6, "s", "expected maxima and the file (PEM), per level, response "
                    "element and time (241 levels; 4 min for the default case)"),
     "eigen": (800.0, "s", "system-mode eigensolution of the default FE model to 300 Hz"),
@@ -611,7 +616,9 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
             per_col = (_c("column_modal") * (n_modes / _c("ref_modes"))
                        * (max(n_r, 1) / _c("ref_inputs")))
         else:
+            whole = method == "monte_carlo" or bool(case.irregularity.profile)
             per_col = (_c("column_fe_per_dof") * (n_coord if n_coord is not None else n_dofs)
+                       * (_c("column_fe_whole") if whole else 1.0)
                        + _c("column_fe_per_input") * n_r)
         if method == "monte_carlo":
             per_col += (_c("mc_harmonic") * n_r * case.irregularity.n_wavenumbers

@@ -4,7 +4,7 @@ A moving-load step on the FE structure (:mod:`modaltsb.solvers.moving_load`) is 
 vector updates, products with C and K, an optional one with M and one solve with the
 factor of S.  On the 576 DOFs of the default bridge without track the arithmetic is
 microseconds and the Python and SciPy call overhead of a step (about 75 µs) was the cost:
-HSLM-A1 over the nine spans took 1.3 s for 16 801 steps.  :func:`steps` runs a chunk of
+HSLM-A1 over the nine spans took 1.3 s for 16 801 steps.  :meth:`CompiledSteps.run` runs a chunk of
 steps in one compiled call, with the factor's substitutions of
 :mod:`modaltsb.solvers.triangular`; it computes the same recursion in the same order of
 operations as the Python loop it replaces.

@@ -11,7 +11,8 @@ its own; wall times are medians over ``--repeat`` runs.  Without
 ``--full`` the long targets (the default case's crossing, PEM, Monte Carlo) run over a
 short stretch of the crossing (``analysis.duration``) and the printed time is that run's
 wall time plus the time loop's cost per step (measured from the run's progress calls, its
-first quarter left out) times the remaining steps of the whole crossing, marked
+first quarter left out) times the remaining steps of the whole crossing, with the work
+after the time loop (statistics, expected maxima) scaled to the whole record, marked
 ``(extrapolated)``; with ``--full`` they run whole.  The dgemm rate of this machine (one
 thread, n = 2000) is measured in the same run and printed first; ``flops`` prints the flop
 rates of the time loop's kernels (the structural solves with 400 columns, whole and on
@@ -65,7 +66,10 @@ workers = resolve_workers(case.analysis.workers)
 children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
 peak_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
            + (workers * children if children else 0)) / 1024
-print(json.dumps({"wall_s": wall, "steps": steps, "step_s": step_s,
+# after the time loop: the statistics, expected maxima and dataset, in proportion to the
+# record's length
+tail_s = (t0 + wall - stamps[-1][0]) if stamps else 0.0
+print(json.dumps({"wall_s": wall, "steps": steps, "step_s": step_s, "tail_s": tail_s,
                   "full_steps": full_steps,
                   "coordinates": int(ds.attrs.get("n_structural_coordinates", 0)),
                   "peak_rss_mb": peak_mb}))
@@ -207,10 +211,13 @@ def measure(name: str, full: bool, repeat: int) -> dict:
         if any(r["step_s"] is None for r in runs):
             raise RuntimeError("too few progress calls to measure the time loop's rate")
         per_step = statistics.median(r["step_s"] for r in runs)
-        steps = runs[0]["steps"]
+        tail = statistics.median(r["tail_s"] for r in runs)
+        steps, full_steps = runs[0]["steps"], runs[0]["full_steps"]
         row["per_step_ms"] = 1e3 * per_step
-        row["setup_s"] = max(0.0, wall - per_step * steps)
-        row["estimate_s"] = wall + per_step * (runs[0]["full_steps"] - steps)
+        row["setup_s"] = max(0.0, wall - tail - per_step * steps)
+        row["tail_s"] = tail * full_steps / steps
+        row["estimate_s"] = (wall - tail + per_step * (full_steps - steps)
+                             + tail * full_steps / steps)
     return row
 
 
@@ -289,7 +296,8 @@ def main(only=None, repeat: int = 1, full: bool = False) -> list[dict]:
             continue
         value = row.get("estimate_s", row["wall_s"])
         note = (f"(extrapolated: setup {row['setup_s']:.1f} s + {row['per_step_ms']:.2f} ms "
-                f"x {row['full_steps']} steps)" if row["extrapolated"] else
+                f"x {row['full_steps']} steps + after the loop {row['tail_s']:.0f} s)"
+                if row["extrapolated"] else
                 f"({row['steps']} steps, {1e3 * row['wall_s'] / max(row['steps'], 1):.2f} "
                 "ms/step)")
         ok = value <= row["target_s"] and (row["target_mb"] is None

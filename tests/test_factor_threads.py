@@ -1,5 +1,6 @@
 """Factorisations (solvers/factor.py) and the package's BLAS threads and workers (threads.py)."""
 
+import dataclasses
 import sys
 
 import numpy as np
@@ -60,8 +61,12 @@ def test_many_columns_take_the_compiled_substitutions_and_agree_with_cholmod():
         assert np.abs(x - ref).max() <= 1e-12 * np.abs(ref).max()
         few = np.concatenate([f.solve(b[:, j:j + 1]) for j in range(4)], axis=1)
         assert np.abs(x[:, :4] - few).max() <= 1e-13 * np.abs(ref).max()
+    b = rng.standard_normal((300, MANY_COLUMNS))
+    assert np.array_equal(f.solve(b), tri.solve(b))           # the compiled path was taken
     indefinite = sp.csr_matrix(A - 50.0 * sp.identity(300))
     assert triangular.sparse_spd_lu(indefinite) is None
+    swap = sp.block_diag([sp.csr_matrix([[0.0, 1.0], [1.0, 0.0]])] * 20, format="csr")
+    assert triangular.sparse_spd_lu(swap) is None              # needs off-diagonal pivots
 
 
 def test_indefinite_and_unsymmetric_fall_back_to_superlu_and_dense_to_lu():
@@ -122,6 +127,9 @@ def test_internal_force_equals_the_two_sparse_products():
     for wu, wv in ((1.0, 1.0), (0.5, 0.0), (1.0, 2.5)):
         ref = -(wu * (K @ u) + wv * (C @ v))
         assert np.abs(internal_force(K, C, wu, u, wv, v) - ref).max() <= 1e-13 * np.abs(ref).max()
+    C_nan = C.copy()
+    C_nan.data[:] = np.nan                                     # wv = 0: C is never read
+    assert np.all(np.isfinite(internal_force(K, C_nan, 1.0, u, 0.0, v)))
     uc = u + 1j * v
     for x, y in ((u[:, :1], v[:, :1]), (uc, uc)):
         ref = -(K @ x + C @ y)
@@ -165,6 +173,11 @@ def test_staged_solves_equal_two_full_solves():
         rows = m.contact(0.17)
         g = rng.standard_normal((m.n_s, k))
         mu = rng.standard_normal((rows.n_r, k))
+        # a DOF read by a derivative row only (B = 0, B' ≠ 0, as for a wheel on a node)
+        vals = rows.vals.copy()
+        r, j = np.argwhere((vals[0] != 0) & (vals[1] != 0))[0]
+        vals[0, r, j] = 0.0
+        rows = dataclasses.replace(rows, vals=vals)
         p_ref = rows.read(f.solve(g))
         x_ref = f.solve(rows.spread_add(mu, g.copy(), -1.0))
         staged = f.start(g)
@@ -173,3 +186,9 @@ def test_staged_solves_equal_two_full_solves():
         assert np.abs(p - p_ref).max() <= 1e-13 * np.abs(p_ref).max()
         x = staged.finish(rows, mu)
         assert np.abs(x - x_ref).max() <= 1e-13 * np.abs(x_ref).max()
+        with pytest.raises(RuntimeError, match="out of order"):
+            staged.finish(rows, mu)                            # once only
+        first, second = f.start(g), f.start(g)
+        with pytest.raises(RuntimeError, match="out of order"):
+            first.read(rows)                                   # ended by the second start
+        assert np.abs(second.read(rows) - p_ref).max() <= 1e-13 * np.abs(p_ref).max()

@@ -9,8 +9,9 @@
     (20 616 DOFs) one right-hand side takes 2.9 ms against 10.7 ms for SuperLU;
   - :data:`MANY_COLUMNS` or more: SuperLU's L U of the same matrix (minimum degree on
     A + Aᵀ, diagonal pivots) applied by compiled row substitutions
-    (:mod:`modaltsb.solvers.triangular`), 1.5–3× faster per column than CHOLMOD there
-    (docs/performance.md).  It is formed at the first such solve;
+    (:mod:`modaltsb.solvers.triangular`), 1.5–3× faster per column than CHOLMOD on the
+    mirror halves of the default model, on par on the whole at 16–32 columns and 1.4×
+    faster beyond (docs/performance.md).  It is formed at the first such solve;
 - any other sparse matrix: SuperLU (minimum degree on AᵀA);
 - a dense matrix (a modal structure with full damping): LAPACK LU.
 

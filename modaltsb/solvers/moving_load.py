@@ -194,12 +194,13 @@ def _integrate(model, gam, dt, n_steps, scheme, A_u, A_a, progress):
     else:
         M, C, K = (sp.csr_matrix(X) if sp.issparse(X) else np.asarray(X) for X in (M, C, K))
         S = cm * M + cc * C + ck * K
-        S_lu = factorize(S)
-        step = _SparseStep(M, C, K, S_lu, am)
         K_solve, M_solve = factorize(K).solve, factorize(M).solve
         tri = sparse_spd_lu(S) if all(sp.issparse(X) for X in (M, C, K)) else None
         if tri is not None:          # the whole chunk of steps in one compiled call
             compiled = CompiledSteps(M, C, K, tri, (c_uv, c_ua, c_va, af, am, bu, bv))
+            step = _SparseStep(M, C, K, None, am)          # its K_apply only
+        else:
+            step = _SparseStep(M, C, K, factorize(S), am)
     # static equilibrium at t = 0, then a_0 from the equation of motion (as the general
     # stepper: K u = F γ, M a = F γ − K u)
     F0 = forces(np.zeros(1))[0][:, None] * gam[None, :]

@@ -6,8 +6,9 @@ factor of S.  On the 576 DOFs of the default bridge without track the arithmetic
 microseconds and the Python and SciPy call overhead of a step (about 75 µs) was the cost:
 HSLM-A1 over the nine spans took 1.3 s for 16 801 steps.  :meth:`CompiledSteps.run` runs a chunk of
 steps in one compiled call, with the factor's substitutions of
-:mod:`modaltsb.solvers.triangular`; it computes the same recursion in the same order of
-operations as the Python loop it replaces.
+:mod:`modaltsb.solvers.triangular`.  It computes the same recursion as the Python loop
+(separate C and K products and SuperLU's factor instead of one [C K] product and CHOLMOD:
+equal to round-off, not bit for bit).
 """
 
 from __future__ import annotations
@@ -88,7 +89,7 @@ class CompiledSteps:
     def __init__(self, M, C, K, factor: TriangularFactor, coef: tuple) -> None:
         self._CKM = []
         for X in (C, K, M):
-            X = sp.csr_matrix(X, dtype=float)
+            X = sp.csr_matrix(X, dtype=float, copy=True)    # sorted here, not the caller's
             X.sort_indices()
             self._CKM += [X.indptr, X.indices, X.data]
         self._factor = factor

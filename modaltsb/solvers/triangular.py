@@ -138,6 +138,7 @@ class TriangularFactor:
         self._mark = np.zeros(self.n, np.int64)
         self._stamp = 0
         self._buffers: dict = {}
+        self._generation = 0       # the StagedSolve that owns the buffers now
 
     def _buffer(self, name: str, shape: tuple) -> np.ndarray:
         """A scratch array kept between steps (fresh pages cost more than the kernels)."""
@@ -197,7 +198,8 @@ def sparse_spd_lu(A: sp.spmatrix) -> TriangularFactor | None:
     except RuntimeError:
         return None
     f = TriangularFactor(lu)
-    if not f.positive or not np.array_equal(np.sort(lu.perm_r), np.arange(f.n)):
+    # positive diagonal pivots only: the rows were permuted as the columns (no pivoting)
+    if not f.positive or not np.array_equal(lu.perm_r, lu.perm_c):
         return None
     return f
 
@@ -206,7 +208,8 @@ def sparse_spd_lu(A: sp.spmatrix) -> TriangularFactor | None:
 # A step needs S⁻¹ g only at the contact rows (p0 = B̂ S⁻¹ g) and then S⁻¹ (g − Bᵀ μ) in
 # full.  With w = L⁻¹ P_r g kept, the first needs the backward substitution on the rows
 # that the contact rows reach through U only, and the second changes w only on the rows
-# that Bᵀ μ reaches through L: 16-33 % of the rows on the default model's halves
+# that Bᵀ μ reaches through L: 15-26 % of the rows (16-33 % of U's entries) on the
+# default model's halves
 # (docs/performance.md).  The columns are held in chunks, (n_chunks, n, m) C-ordered, so
 # that each kernel sweeps contiguous rows of one chunk.
 
@@ -292,8 +295,11 @@ def _read_rows(z, pos, cols, vals, out):  # pragma: no cover
                 if v == 0.0:
                     continue
                 i = pos[cols[r, j]]
-                for c in range(k):
-                    out[o, c] += v * z[c // m, i, c % m]
+                for ch in range(n_ch):
+                    c0 = ch * m
+                    zc = z[ch]
+                    for c in range(min(m, k - c0)):
+                        out[o, c0 + c] += v * zc[i, c]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -350,16 +356,29 @@ class StagedSolve:
     S⁻¹ (g − Bᵀ μ) in full (module section "staged solves").
 
     Made by :meth:`TriangularFactor.start`; the forward substitution of g is done there.
+    It borrows the factor's scratch buffers: one staged solve at a time per factor (the
+    next :meth:`TriangularFactor.start` ends it), :meth:`read` then :meth:`finish`, once.
     """
 
     def __init__(self, f: "TriangularFactor", b: np.ndarray) -> None:
         self.f = f
         n, k = b.shape
+        if k == 0:
+            raise ValueError("StagedSolve needs at least one column")
         n_ch = -(-k // CHUNK)
         m = -(-k // n_ch)
         self.k = k
+        f._generation += 1
+        self._generation = f._generation
+        self._stage = "read"
         self.w = f._buffer("w", (n_ch, n, m))
         _forward_staged(*f._L, f._q_in, b, self.w)
+
+    def _enter(self, stage: str, after: str) -> None:
+        if self._generation != self.f._generation or self._stage != stage:
+            raise RuntimeError(f"StagedSolve.{stage}: out of order (read, then finish, "
+                               "once; a later start on the same factor ends this one)")
+        self._stage = after
 
     def read(self, rows) -> np.ndarray:
         """[B; B'; B''] S⁻¹ g: the contact rows applied to the first solve.
@@ -373,6 +392,7 @@ class StagedSolve:
         -------
         ndarray (3 n_r, k)
         """
+        self._enter("read", "finish")
         f = self.f
         start = f._pos[np.unique(rows.cols[np.any(rows.vals != 0.0, axis=0)])]
         f._stamp += 1
@@ -397,6 +417,9 @@ class StagedSolve:
         -------
         ndarray (n, k)
         """
+        self._enter("finish", "done")
+        if np.iscomplexobj(mu):
+            raise TypeError("StagedSolve.finish: real contact unknowns only")
         f = self.f
         start = f._pin[np.unique(rows.cols[rows.vals[0] != 0.0])]
         f._stamp += 1

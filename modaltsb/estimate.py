@@ -60,8 +60,8 @@ COST = {
                             "per column and step (0.063 ms at 128 inputs); together 0.31 ms, "
                             "from PEM's 0.28-0.30 s per step for 1 601 columns on 2 workers"),
     "column_fe_whole": (2.2, "1", "solves and products per column on the whole structure "
-                        "(Monte Carlo, a run with a profile) over the mirror halves': Monte "
-                        "Carlo N = 200, 76 ms per step on 2 workers"),
+                        "(Monte Carlo samples) over the mirror halves': Monte Carlo N = 200, "
+                        "76 ms per step on 2 workers"),
     "column_modal": (0.44e-3, "s", "system-mode stepper per column and step at 4 887 modes "
                      "and 128 inputs (PEM, one worker: 0.70 s per step for 1 601 columns)"),
     "mc_harmonic": (0.49e-9, "s", "Monte Carlo sample synthesis per input, harmonic and step "
@@ -616,7 +616,7 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
             per_col = (_c("column_modal") * (n_modes / _c("ref_modes"))
                        * (max(n_r, 1) / _c("ref_inputs")))
         else:
-            whole = method == "monte_carlo" or bool(case.irregularity.profile)
+            whole = method == "monte_carlo"      # PEM's pseudo columns: mirror halves
             per_col = (_c("column_fe_per_dof") * (n_coord if n_coord is not None else n_dofs)
                        * (_c("column_fe_whole") if whole else 1.0)
                        + _c("column_fe_per_input") * n_r)

@@ -198,7 +198,6 @@ def _integrate(model, gam, dt, n_steps, scheme, A_u, A_a, progress):
         tri = sparse_spd_lu(S) if all(sp.issparse(X) for X in (M, C, K)) else None
         if tri is not None:          # the whole chunk of steps in one compiled call
             compiled = CompiledSteps(M, C, K, tri, (c_uv, c_ua, c_va, af, am, bu, bv))
-            step = _SparseStep(M, C, K, None, am)          # its K_apply only
         else:
             step = _SparseStep(M, C, K, factorize(S), am)
     # static equilibrium at t = 0, then a_0 from the equation of motion (as the general
@@ -206,33 +205,30 @@ def _integrate(model, gam, dt, n_steps, scheme, A_u, A_a, progress):
     F0 = forces(np.zeros(1))[0][:, None] * gam[None, :]
     u = np.array(K_solve(F0), dtype=float, order="C")
     v = np.zeros_like(u)
-    a = np.array(M_solve(F0 - step.K_apply(u)), dtype=float, order="C")
+    a = np.array(M_solve(F0 - (K @ u if compiled is not None else step.K_apply(u))),
+                 dtype=float, order="C")
     Yu = np.empty((n_steps + 1, A_u.shape[0], n_col))
     Ya = np.empty((n_steps + 1, A_a.shape[0], n_col))
     Yu[0], Ya[0] = A_u @ u, A_a @ a
     for n0 in range(1, n_steps + 1, chunk):
         n1 = min(n_steps + 1, n0 + chunk)
         Fw = forces(t[n0:n1] - af * dt)                    # (chunk, n_s)
-        if compiled is not None:
+        if compiled is not None:     # u, v, a advanced in place
             U, Acc = compiled.run(Fw, gam, u, v, a)
-            Yu[n0:n1], Ya[n0:n1] = _apply(A_u, U), _apply(A_a, Acc)
-            _checked(LoadHistory(t[n0:n1], Yu[n0:n1], Ya[n0:n1]), first=n0)
-            if progress is not None:
-                progress(n1 - 1, n_steps)
-            continue
-        U = np.empty((n1 - n0, n_s, n_col))
-        Acc = np.empty_like(U)
-        for i in range(n1 - n0):
-            up = u + c_uv * v + c_ua * a
-            vp = v + c_va * a
-            if af:
-                uw, vw = af * u + (1 - af) * up, af * v + (1 - af) * vp
-            else:
-                uw, vw = up, vp
-            a = step.solve(Fw[i][:, None] * gam, uw, vw, a)
-            u = up + bu * a
-            v = vp + bv * a
-            U[i], Acc[i] = u, a
+        else:
+            U = np.empty((n1 - n0, n_s, n_col))
+            Acc = np.empty_like(U)
+            for i in range(n1 - n0):
+                up = u + c_uv * v + c_ua * a
+                vp = v + c_va * a
+                if af:
+                    uw, vw = af * u + (1 - af) * up, af * v + (1 - af) * vp
+                else:
+                    uw, vw = up, vp
+                a = step.solve(Fw[i][:, None] * gam, uw, vw, a)
+                u = up + bu * a
+                v = vp + bv * a
+                U[i], Acc[i] = u, a
         Yu[n0:n1], Ya[n0:n1] = _apply(A_u, U), _apply(A_a, Acc)
         _checked(LoadHistory(t[n0:n1], Yu[n0:n1], Ya[n0:n1]), first=n0)   # this chunk
         if progress is not None:

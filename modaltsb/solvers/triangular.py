@@ -4,12 +4,12 @@ triangular substitutions.
 SuperLU (symmetric mode: a minimum-degree ordering of A + Aᵀ and diagonal pivots) gives
 P_r A P_c = L U.  The solve x = P_c U⁻¹ L⁻¹ P_r b is two row-oriented substitutions over
 the rows of L and U, compiled with numba: each nonzero of L or U updates one row of the
-right-hand sides, a contiguous run of columns that the compiler vectorises.  The row
-permutations are folded into the substitutions (the right-hand side is read, and the
-solution written, through the permutation's index), so no permuted copy of the columns is
-made, and the columns are swept in chunks of :data:`CHUNK` so that a chunk's rows stay in
-cache.  On the mirror halves of the default FE model this runs at 4–7 Gflop/s with one
-thread, 1.5–3× the rate of CHOLMOD linked to the reference BLAS (docs/performance.md).
+right-hand sides, a contiguous run of columns that the compiler vectorises.  The columns
+are swept in chunks of at most :data:`CHUNK`; each chunk is gathered into the factor's row
+order (:func:`_gather_lower`) and scattered back after the substitutions
+(:func:`_upper_scatter`), so that the rows a row's entries reach lie close in memory.  On
+the mirror halves of the default FE model this runs at 4–7 Gflop/s with one thread,
+1.5–3× the rate of CHOLMOD linked to the reference BLAS (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -74,26 +74,44 @@ def _upper1(Up, Ui, Ux, dinv, w):  # pragma: no cover
 
 
 @numba.njit(cache=True, nogil=True)
-def _substitute(Lp, Li, Lx, Up, Ui, Ux, dinv, q_in, q_out, b, x, chunk):  # pragma: no cover
-    """x = P_c U⁻¹ L⁻¹ P_r b, in chunks of ``chunk`` columns.
+def _gather_lower(Lp, Li, Lx, q_in, b, c0, wc):  # pragma: no cover
+    """wc = L⁻¹ P_r b[:, c0:c0 + m] for one chunk wc (n, m); columns past b's are 0."""
+    n, m = wc.shape
+    mm = min(m, b.shape[1] - c0)
+    for i in range(n):
+        src = q_in[i]
+        for c in range(mm):
+            wc[i, c] = b[src, c0 + c]
+        for c in range(mm, m):
+            wc[i, c] = 0.0
+    _lower(Lp, Li, Lx, wc)
 
-    Row i of L U reads b row ``q_in[i]`` and gives x row ``q_out[i]``; a chunk is
-    gathered into the factor's order first, so that the substitutions walk rows that lie
-    close in memory."""
-    n, k = b.shape
-    for c0 in range(0, k, chunk):
-        m = min(chunk, k - c0)
-        w = np.empty((n, m))
-        for i in range(n):
-            src = q_in[i]
-            for c in range(m):
-                w[i, c] = b[src, c0 + c]
-        _lower(Lp, Li, Lx, w)
-        _upper(Up, Ui, Ux, dinv, w)
-        for i in range(n):
-            dst = q_out[i]
-            for c in range(m):
-                x[dst, c0 + c] = w[i, c]
+
+@numba.njit(cache=True, nogil=True)
+def _upper_scatter(Up, Ui, Ux, dinv, q_out, wc, c0, x):  # pragma: no cover
+    """x[:, c0:c0 + m] = P_c U⁻¹ wc for one chunk wc (n, m), overwritten."""
+    n, m = wc.shape
+    _upper(Up, Ui, Ux, dinv, wc)
+    mm = min(m, x.shape[1] - c0)
+    for i in range(n):
+        dst = q_out[i]
+        for c in range(mm):
+            x[dst, c0 + c] = wc[i, c]
+
+
+@numba.njit(cache=True, nogil=True)
+def _substitute(Lp, Li, Lx, Up, Ui, Ux, dinv, q_in, q_out, b, x, m):  # pragma: no cover
+    """x = P_c U⁻¹ L⁻¹ P_r b, chunk by chunk of m columns in one (n, m) buffer."""
+    wc = np.empty((b.shape[0], m))
+    for c0 in range(0, b.shape[1], m):
+        _gather_lower(Lp, Li, Lx, q_in, b, c0, wc)
+        _upper_scatter(Up, Ui, Ux, dinv, q_out, wc, c0, x)
+
+
+def _chunks(k: int) -> tuple[int, int]:
+    """(chunks, columns a chunk) for k columns: at most :data:`CHUNK` a chunk, balanced."""
+    n_ch = -(-k // CHUNK)
+    return n_ch, -(-k // n_ch)
 
 
 class TriangularFactor:
@@ -130,9 +148,10 @@ class TriangularFactor:
         self._q_out = np.argsort(lu.perm_c).astype(np.int64)
         self.positive = bool(np.all(diag > 0))
         # for the staged solves: the factor row of each coordinate (as read by b and as
-        # written to x), L's pattern by columns, a visit mark and reused chunk buffers
-        self._pin = np.argsort(self._q_in).astype(np.int64)
-        self._pos = np.argsort(self._q_out).astype(np.int64)
+        # written to x: the inverses of q_in and q_out), L's pattern by columns, a visit
+        # mark and reused chunk buffers
+        self._pin = np.asarray(lu.perm_r, dtype=np.int64)
+        self._pos = np.asarray(lu.perm_c, dtype=np.int64)
         Lt = L.tocsc()
         self._Lt = (Lt.indptr.astype(np.int64), Lt.indices.astype(np.int64))
         self._mark = np.zeros(self.n, np.int64)
@@ -175,7 +194,8 @@ class TriangularFactor:
         ndarray (n, k)
         """
         x = np.empty_like(b)
-        _substitute(*self._L, *self._U, self._dinv, self._q_in, self._q_out, b, x, CHUNK)
+        _substitute(*self._L, *self._U, self._dinv, self._q_in, self._q_out, b, x,
+                    _chunks(b.shape[1])[1])
         return x
 
 
@@ -244,24 +264,18 @@ def _reach(ptr, idx, start, mark, stamp):  # pragma: no cover
 @numba.njit(cache=True, nogil=True)
 def _forward_staged(Lp, Li, Lx, q_in, b, w):  # pragma: no cover
     """w[c] = L⁻¹ (P_r b) for each chunk c of columns."""
-    n_ch, n, m = w.shape
-    k = b.shape[1]
-    for ch in range(n_ch):
-        wc = w[ch]
-        c0 = ch * m
-        mm = min(m, k - c0)
-        for i in range(n):
-            src = q_in[i]
-            for c in range(mm):
-                wc[i, c] = b[src, c0 + c]
-            for c in range(mm, m):
-                wc[i, c] = 0.0
-        _lower(Lp, Li, Lx, wc)
+    m = w.shape[2]
+    for ch in range(w.shape[0]):
+        _gather_lower(Lp, Li, Lx, q_in, b, ch * m, w[ch])
 
 
 @numba.njit(cache=True, nogil=True)
 def _backward_rows(Up, Ui, Ux, dinv, rows, w, z):  # pragma: no cover
-    """z = U⁻¹ w on ``rows`` (ascending, closed under U's pattern), in descending order."""
+    """z = U⁻¹ w on ``rows`` (ascending, closed under U's pattern), in descending order.
+
+    The row update repeats :func:`_upper`'s: one helper for both, with source and target
+    arrays that may alias, ran 10–30 % slower in the full solve (measured once, on a noisy
+    machine), so the in-place form stays apart."""
     n_ch, n, m = w.shape
     for ch in range(n_ch):
         wc, zc = w[ch], z[ch]
@@ -338,17 +352,9 @@ def _subtract_spread(Lp, Li, Lx, rows, mark, stamp, pin, cols, vals0, mu, w, d):
 @numba.njit(cache=True, nogil=True)
 def _backward_staged(Up, Ui, Ux, dinv, q_out, w, x):  # pragma: no cover
     """x = P_c U⁻¹ w (w overwritten)."""
-    n_ch, n, m = w.shape
-    k = x.shape[1]
-    for ch in range(n_ch):
-        wc = w[ch]
-        _upper(Up, Ui, Ux, dinv, wc)
-        c0 = ch * m
-        mm = min(m, k - c0)
-        for i in range(n):
-            dst = q_out[i]
-            for c in range(mm):
-                x[dst, c0 + c] = wc[i, c]
+    m = w.shape[2]
+    for ch in range(w.shape[0]):
+        _upper_scatter(Up, Ui, Ux, dinv, q_out, w[ch], ch * m, x)
 
 
 class StagedSolve:
@@ -365,8 +371,7 @@ class StagedSolve:
         n, k = b.shape
         if k == 0:
             raise ValueError("StagedSolve needs at least one column")
-        n_ch = -(-k // CHUNK)
-        m = -(-k // n_ch)
+        n_ch, m = _chunks(k)
         self.k = k
         f._generation += 1
         self._generation = f._generation

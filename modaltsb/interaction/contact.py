@@ -197,6 +197,33 @@ class ContactRows:
         out[touched] += Bt @ F
         return out
 
+    def window(self, lo: int, n: int) -> "ContactRows":
+        """The rows on the coordinates lo … lo + n − 1 only (an active window,
+        :mod:`modaltsb.solvers.window`), renumbered from 0.
+
+        Parameters
+        ----------
+        lo, n : int
+            First coordinate and number of coordinates of the window.
+
+        Returns
+        -------
+        ContactRows
+
+        Raises
+        ------
+        ModelError
+            If a row reads a coordinate outside the window.
+        """
+        live = np.any(self.vals != 0.0, axis=0)
+        c = self.cols - lo
+        if live.any() and (c[live].min() < 0 or c[live].max() >= n):
+            raise ModelError(f"a wheel at x = {self.x.min():.2f} … {self.x.max():.2f} m "
+                             f"reads a coordinate outside the active window "
+                             f"[{lo}, {lo + n}) of the structure")
+        return ContactRows(self.keys, self.coef, self.x, np.where(live, c, 0), self.vals, n)
+
+
 class ContactReader:
     """Reads the contact rows of a fixed set of inputs at any positions.
 

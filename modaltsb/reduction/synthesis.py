@@ -198,6 +198,37 @@ class Structure:
                 return sp.csr_matrix(out)
         raise ValueError(f"there is no {kind} number {index}")
 
+    def coordinate_x(self) -> np.ndarray | None:
+        """Position along the track of every coordinate q_i of an unreduced structure [m].
+
+        A DOF of a member node sits at its node's x; a pier DOF and a bearing seat at the
+        support's x; an interface DOF shared by two components at their joint.
+
+        Returns
+        -------
+        ndarray (n,) or None
+            None for a reduced structure (a component mode has no single position).
+        """
+        if self.method != "none":
+            return None
+        x = np.full(self.n_dofs, np.nan)
+        for part in self.parts:
+            comp, x0 = part.component, part.placement.x0
+            xd = np.empty(len(comp.labels))
+            for i, label in enumerate(comp.labels):
+                name, node = label.split(".")[:2]
+                m = comp.members[name]
+                if not hasattr(m, "s"):                     # a node (bearing seat)
+                    xd[i] = x0 + m.position[0]
+                else:
+                    xd[i] = x0 + (0.0 if m.vertical else m.s[int(node)])
+            T = sp.csc_matrix(part.reduced.T)
+            for k, g in enumerate(part.index):
+                dofs = T.indices[T.indptr[k]:T.indptr[k + 1]]
+                if g >= 0 and dofs.size:
+                    x[g] = xd[dofs].mean()
+        return x
+
     def physical(self, q: np.ndarray) -> list[np.ndarray]:
         """Physical DOF vectors u_c = T_c q_c of every part (q: (n,) or (n, ncol))."""
         out = []

@@ -66,6 +66,7 @@ from modaltsb.solvers.system import (
     total_inputs,
     vehicle_terms,
 )
+from modaltsb.solvers.window import ActiveWindow
 from modaltsb.threads import blas_threads
 
 __all__ = ["CoupledModel", "Excitation", "integrate", "StepRecord"]
@@ -116,9 +117,10 @@ def _residual(model, rows, gamma, irr, wu, wv, wa, u_s, v_s, a_s, u_v, v_v, a_v)
     return g_s, g_v
 
 
-def _eliminate(model, rows, comp: Compliance | None, S_s_lu, ops: SmallOps, g_s, g_v):
+def _eliminate(model, rows, comp: Compliance | None, S_s_lu, ops: SmallOps, g_s, g_v,
+               out=None):
     """Solve (cm M + cc C + ck K) [x_s; x_v] = [g_s; g_v] of the coupled system (g_s is
-    overwritten).
+    overwritten; x_s is written to ``out`` when given).
 
     With μ = X p + Y a_v (n_r unknowns), p = p0 − G μ and a_v = S_v⁻¹ (g_v − W p):
     (I + X G − Y S_v⁻¹ W G) μ = X p0 + Y S_v⁻¹ (g_v − W p0)."""
@@ -126,7 +128,7 @@ def _eliminate(model, rows, comp: Compliance | None, S_s_lu, ops: SmallOps, g_s,
         # rigid track: only the vehicle DOFs remain
         return np.zeros((0, g_v.shape[1]), g_v.dtype), lu_solve(ops.Sv_lu, g_v)
     if ops.uncoupled:                # moving loads: a_s = S_s⁻¹ g_s, nothing to eliminate
-        return S_s_lu.solve(g_s), np.zeros((0, g_s.shape[1]), g_s.dtype)
+        return _into(S_s_lu.solve(g_s), out), np.zeros((0, g_s.shape[1]), g_s.dtype)
     if comp is not None:
         cg = comp.coefficients(rows)
         G = comp.G(cg)                                   # (3 n_r, n_r)
@@ -136,7 +138,7 @@ def _eliminate(model, rows, comp: Compliance | None, S_s_lu, ops: SmallOps, g_s,
     staged = None if comp is None or rows.cols is None else S_s_lu.start(g_s)
     if staged is not None:           # S⁻¹ g at the contact rows only, then S⁻¹ (g − Bᵀ μ)
         mu, x_v = contact_solve(model, ops, G, staged.read(rows), g_v)
-        return staged.finish(rows, mu), x_v
+        return staged.finish(rows, mu, out), x_v
     x0 = S_s_lu.solve(g_s)
     p0 = rows.read(x0)
     mu, x_v = contact_solve(model, ops, G, p0, g_v)
@@ -144,7 +146,22 @@ def _eliminate(model, rows, comp: Compliance | None, S_s_lu, ops: SmallOps, g_s,
         x_s = x0 - Z @ mu
     else:                            # a second solve: cheaper than the cached columns
         x_s = S_s_lu.solve(rows.spread_add(mu, g_s, -1.0))       # g_s is spent here
-    return x_s, x_v
+    return _into(x_s, out), x_v
+
+
+def _into(x: np.ndarray, out: np.ndarray | None) -> np.ndarray:
+    """x, copied into ``out`` when given."""
+    if out is None:
+        return x
+    out[...] = x
+    return out
+
+
+def _embed(w: np.ndarray, lo: int, n: int) -> np.ndarray:
+    """A state of the window's rows lo … as a C-ordered full-length one (zero outside)."""
+    out = np.zeros((n,) + w.shape[1:], w.dtype)
+    out[lo:lo + w.shape[0]] = w
+    return out
 
 
 def _combine(cm, M, cc, C, ck, K):
@@ -211,33 +228,45 @@ def _integrate(model, excitation, dt, n_steps, scheme, record, record_every, pro
     # a claimed mirror parity is checked before any work (the caller integrates such
     # columns on the half model, modaltsb.solvers.mirror.Mirror.half)
     excitation_parity(model, excitation)
+    # Newmark (α_f = 0): the structural predictors and correctors update u and v in place
+    # (BLAS axpy), so the arrays of a StepRecord are valid during the record callback only
+    in_place = af == 0 and n_s > 0
+    # the active window (Newmark only): the structure is integrated on the coordinates
+    # lo … hi − 1 near the train (model_w, rows.window), the rest held at rest
+    win = ActiveWindow.of(model, cm, cc, ck) if in_place else None
+    if win is not None:
+        win.start(model.positions(0.0))
+    model_w, lo, hi = (model, 0, n_s) if win is None else (win.model, win.lo, win.hi)
+    rows0_w = rows0 if win is None else rows0.window(lo, hi - lo)
+    n_w = hi - lo
     # static equilibrium at t = 0 (no velocity, no convective terms)
     if n_s:
-        K_lu = factorize(model.K_s)
-        M_lu = factorize(model.M_s)
-        S_lu = factorize(_combine(cm, model.M_s, cc, model.C_s, ck, model.K_s))
+        K_lu = factorize(model_w.K_s)
+        M_lu = factorize(model_w.M_s)
+        S_lu = (factorize(_combine(cm, model.M_s, cc, model.C_s, ck, model.K_s))
+                if win is None else win.S)
     else:
         K_lu = M_lu = S_lu = None
-    zeros_s = np.zeros((n_s, n_col), dtype)
+    zeros_s = np.zeros((n_w, n_col), dtype)
     zeros_v = np.zeros((n_v, n_col), dtype)
-    g_s, g_v = _residual(model, rows0, gam, irr0, 1.0, 0.0, 0.0, zeros_s, zeros_s, zeros_s,
-                         zeros_v, zeros_v, zeros_v)
+    g_s, g_v = _residual(model_w, rows0_w, gam, irr0, 1.0, 0.0, 0.0, zeros_s, zeros_s,
+                         zeros_s, zeros_v, zeros_v, zeros_v)
     # with zero states, g is the load; static: K x = F with v-terms off
-    u_s, u_v = _eliminate(model, rows0, None, K_lu, small_ops(model, 0.0, 0.0, 1.0, False),
-                          g_s, g_v)
+    u_s, u_v = _eliminate(model_w, rows0_w, None, K_lu,
+                          small_ops(model, 0.0, 0.0, 1.0, False), g_s, g_v)
     v_s, v_v = zeros_s.copy(), zeros_v.copy()
-    g_s, g_v = _residual(model, rows0, gam, irr0, 1.0, 1.0, 0.0, u_s, v_s, zeros_s, u_v, v_v,
-                         zeros_v)
-    a_s, a_v = _eliminate(model, rows0, None, M_lu, small_ops(model, 1.0, 0.0, 0.0), g_s, g_v)
+    g_s, g_v = _residual(model_w, rows0_w, gam, irr0, 1.0, 1.0, 0.0, u_s, v_s, zeros_s, u_v,
+                         v_v, zeros_v)
+    a_s, a_v = _eliminate(model_w, rows0_w, None, M_lu, small_ops(model, 1.0, 0.0, 0.0),
+                          g_s, g_v)
+    if win is not None:              # full-length states, zero outside the window
+        u_s, v_s, a_s = (_embed(w, lo, n_s) for w in (u_s, v_s, a_s))
     ops = small_ops(model, cm, cc, ck)
     _emit(model, record, 0.0, rows0, gam, irr0, u_s, v_s, a_s, u_v, v_v, a_v)
     # cached compliance columns for the physical rail DOFs (sparse structures); a modal
     # structure solves S_s⁻¹ Bᵀ directly (diagonal or small dense blocks)
-    comp = (Compliance(S_lu, model.reader, n_s)
+    comp = (Compliance(S_lu if win is None else win.solver, model.reader, n_s)
             if n_s and model.modal is None else None)
-    # Newmark (α_f = 0): the structural predictors and correctors update u and v in place
-    # (BLAS axpy), so the arrays of a StepRecord are valid during the record callback only
-    in_place = af == 0 and n_s > 0
     if in_place:
         u_s, v_s = np.array(u_s, dtype, order="C"), np.array(v_s, dtype, order="C")
     c_uv, c_ua, c_va = predictor_coefficients(dt, scheme)
@@ -248,28 +277,40 @@ def _integrate(model, excitation, dt, n_steps, scheme, record, record_every, pro
     for n in range(1, n_steps + 1):
         t1 = n * dt
         rows = next(stream)
+        if win is not None:          # the step on the window's rows (views of u, v, a)
+            if n % win.spec.every == 0 and win.update(model.positions(t1), (u_s, v_s, a_s)):
+                model_w, S_lu, lo, hi = win.model, win.S, win.lo, win.hi
+                comp.lu = win.solver
+            rows_w = rows.window(lo, hi - lo)
+            u_w, v_w, a_w = u_s[lo:hi], v_s[lo:hi], a_s[lo:hi]
+        else:
+            rows_w, u_w, v_w, a_w = rows, u_s, v_s, a_s
         irr = step_irregularity(model, excitation, t1, dt, af)
         if in_place:                 # u, v become the predictors: no state-sized temporaries
-            axpy(c_uv, v_s, u_s)
-            axpy(c_ua, a_s, u_s)
-            axpy(c_va, a_s, v_s)
-            up_s = uw_s = u_s
-            vp_s = vw_s = v_s
+            axpy(c_uv, v_w, u_w)
+            axpy(c_ua, a_w, u_w)
+            axpy(c_va, a_w, v_w)
+            up_s = uw_s = u_w
+            vp_s = vw_s = v_w
         else:
-            up_s, vp_s, uw_s, vw_s = predict(u_s, v_s, a_s, dt, scheme)
+            up_s, vp_s, uw_s, vw_s = predict(u_w, v_w, a_w, dt, scheme)
         up_v, vp_v, uw_v, vw_v = predict(u_v, v_v, a_v, dt, scheme)
-        g_s, g_v = _residual(model, rows, gam, irr, 1.0, 1.0, am, uw_s, vw_s, a_s, uw_v, vw_v,
-                             a_v)
-        a1_s, a1_v = _eliminate(model, rows, comp, S_lu, ops, g_s, g_v)
+        g_s, g_v = _residual(model_w, rows_w, gam, irr, 1.0, 1.0, am, uw_s, vw_s, a_w, uw_v,
+                             vw_v, a_v)
+        # in the window the new acceleration overwrites a (the predictors and the residual
+        # have read it)
+        a1_s, a1_v = _eliminate(model_w, rows_w, comp, S_lu, ops, g_s, g_v,
+                                None if win is None else a_w)
         if in_place:
             axpy(beta * dt * dt, a1_s, up_s)
             axpy(gamma_n * dt, a1_s, vp_s)
-            u_s, v_s = up_s, vp_s
         else:
             u_s, v_s = up_s + beta * dt * dt * a1_s, vp_s + gamma_n * dt * a1_s
         u_v, v_v = up_v + beta * dt * dt * a1_v, vp_v + gamma_n * dt * a1_v
-        a_s, a_v = a1_s, a1_v
-        check_finite(model, n, t1, a_s, a_v)
+        if win is None:
+            a_s = a1_s
+        a_v = a1_v
+        check_finite(model, n, t1, a1_s, a_v)
         if comp is not None and n % 200 == 0:
             comp.forget(model.positions(t1).min() - 2.0)
         if progress is not None:

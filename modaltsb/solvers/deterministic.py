@@ -35,6 +35,7 @@ from modaltsb.solvers.mirror import excitation_parity, model_mirror
 from modaltsb.solvers.moving_load import integrate_loads, is_moving_load
 from modaltsb.solvers.newmark import Scheme
 from modaltsb.solvers.system import CoupledModel, Excitation, StepRecord, spmm
+from modaltsb.solvers.window import WindowSpec
 from modaltsb.vehicle.stability import check_speed
 from modaltsb.vehicle.train import VehicleBlock, build_train
 
@@ -263,8 +264,10 @@ def setup(case: Case, cache: MutableMapping | None = None,
     if S is not None and modal is None:   # the half-size solves of a symmetric model
         labels = [lab for b in blocks for lab in b.labels]
         check_t = np.linspace(0.0, n_steps * dt, 5)
+        w = case.analysis.window_m
         model = dataclasses.replace(model, mirror=model_mirror(
-            model, labels, i_veh, i_axle, i_side, i_dir, S, check_t))
+            model, labels, i_veh, i_axle, i_side, i_dir, S, check_t),
+            window=WindowSpec(w, w, keep_to=_bridge_end(S)) if w > 0 else None)
     v_off = np.cumsum([0] + [b.n_q for b in blocks])
     lateral = -np.ones(len(i_dir), dtype=int)
     for i in range(len(i_dir)):
@@ -294,6 +297,13 @@ def _stack_rows(outputs: dict) -> tuple:
         A = sp.vstack(mats).tocsr() if sp.issparse(mats[0]) else np.vstack(mats)
         return A, sl
     return stack(_DISP_ROWS) + stack(_ACC_ROWS)
+
+
+def _bridge_end(S: Structure) -> float:
+    """x of the far end of the bridge's last span [m] (−inf without spans)."""
+    ends = [p.placement.x0 + p.component.length for p in S.parts
+            if p.placement.kind == "span"]
+    return max(ends, default=-np.inf)
 
 
 def on_half(rs: RunSetup, excitation: Excitation) -> RunSetup:

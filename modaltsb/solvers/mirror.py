@@ -231,9 +231,13 @@ class Mirror:
     structure, vehicle, inputs : SignedPermutation
         The maps of q_s, q_v and the rail inputs r.
     bases : dict
-        Parity (1, −1) → the orthonormal basis P_p of that half of q_s (formed once).
+        Parity (1, −1) → the orthonormal basis P_p of that half of q_s (formed once), its
+        columns in the order of their position along the track when ``positions`` has it.
     halves : dict
         Parity → (whole model, its half model): :meth:`half`'s store.
+    positions : dict
+        Parity → x of each column of P_p [m], ascending (empty when not known): the half
+        model's ``x_s``, which its active window needs (:mod:`modaltsb.solvers.window`).
     """
 
     structure: SignedPermutation
@@ -241,6 +245,7 @@ class Mirror:
     inputs: SignedPermutation
     bases: dict
     halves: dict = field(default_factory=dict)
+    positions: dict = field(default_factory=dict)
 
     def parity(self, r: np.ndarray, tol: float = TOLERANCE) -> int:
         """The parity of values at the rail inputs (:func:`parity_of` with the inputs' map).
@@ -288,7 +293,8 @@ class Mirror:
         Pt = P.T.tocsr()
         A = {name: (Pt @ sp.csr_matrix(getattr(model, name)) @ P).tocsr()
              for name in ("M_s", "C_s", "K_s")}
-        half = dataclasses.replace(model, **A, reader=model.reader.on_basis(P), mirror=None)
+        half = dataclasses.replace(model, **A, reader=model.reader.on_basis(P), mirror=None,
+                                   x_s=self.positions.get(parity))
         self.halves[parity] = (model, half)
         return half
 
@@ -344,7 +350,15 @@ def model_mirror(model, vehicle_labels, input_vehicle, input_axle, input_side,
     X = model.x0[None, :] + model.speed * times[:, None]
     if not all(_invariant(Rr3, rows.Bh, Rs) for rows in model.reader.at_many(X)):
         return None
-    return Mirror(Ms, Mv, Mr, {p: Ms.basis(p) for p in (1, -1)})
+    bases, positions = {}, {}
+    x = structure.coordinate_x()
+    for p in (1, -1):
+        P = Ms.basis(p)
+        A = abs(P).T.tocsr()                      # a column: one DOF or a mirror pair
+        xc = (A @ x) / (A @ np.ones(len(x)))      # (the pair's DOFs share their x)
+        order = np.argsort(xc, kind="stable")
+        bases[p], positions[p] = P[:, order].tocsr(), xc[order]
+    return Mirror(Ms, Mv, Mr, bases, positions=positions)
 
 
 def parity_of(perm: SignedPermutation, x: np.ndarray, tol: float = TOLERANCE) -> int:

@@ -58,6 +58,12 @@ class CoupledModel:
         The reflection y → −y when every part of the model is mirror-symmetric
         (:func:`modaltsb.solvers.mirror.model_mirror`): columns of one parity are then
         solved on half the structure.
+    x_s : ndarray (n_s,) or None
+        Position along the track of each structural coordinate [m], ascending, when the
+        coordinates are ordered so (the mirror halves of an FE structure).
+    window : WindowSpec or None
+        The active window (:mod:`modaltsb.solvers.window`): with ``x_s``, the stepper
+        integrates only the coordinates near the train and keeps the rest at rest.
     """
 
     M_s: object
@@ -84,6 +90,8 @@ class CoupledModel:
     reader: ContactReader | None
     modal: object = None
     mirror: object = None
+    x_s: np.ndarray | None = None
+    window: object = None
 
     @property
     def n_s(self) -> int:

@@ -408,7 +408,7 @@ class StagedSolve:
         _read_rows(z, f._pos, rows.cols, rows.vals, out)
         return out
 
-    def finish(self, rows, mu: np.ndarray) -> np.ndarray:
+    def finish(self, rows, mu: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """S⁻¹ (g − Bᵀ μ) in full.
 
         Parameters
@@ -417,6 +417,8 @@ class StagedSolve:
             The step's contact rows.
         mu : ndarray (n_r, k)
             The contact unknowns.
+        out : ndarray (n, k), optional
+            Where to write the solution (C-ordered float64); a new array by default.
 
         Returns
         -------
@@ -432,6 +434,9 @@ class StagedSolve:
         d = f._buffer("z", self.w.shape)
         _subtract_spread(*f._L, reach, f._mark, f._stamp, f._pin, rows.cols, rows.vals[0],
                          np.ascontiguousarray(mu, dtype=float), self.w, d)
-        x = np.empty((f.n, self.k))
+        x = np.empty((f.n, self.k)) if out is None else out
+        if x.shape != (f.n, self.k) or x.dtype != np.float64 or not x.flags.c_contiguous:
+            raise ValueError(f"StagedSolve.finish: out must be C-ordered float64 of shape "
+                             f"{(f.n, self.k)}")
         _backward_staged(*f._U, f._dinv, f._q_out, self.w, x)
         return x

@@ -1,0 +1,156 @@
+"""The active window (modaltsb.solvers.window): the structure integrated only near the
+train, checked against the whole structure."""
+
+from functools import partial
+
+import numpy as np
+import pytest
+
+import modaltsb.solvers.deterministic as det
+import modaltsb.solvers.window as window
+from modaltsb.case import load_case
+from modaltsb.errors import ModelError
+from modaltsb.reduction.synthesis import build_structure
+from modaltsb.solvers.mirror import structure_mirror
+from modaltsb.solvers.pem import pseudo_moments
+from modaltsb.solvers.random_common import random_setup
+
+from cases import ONE_SPAN
+
+#: One 10 m span, unreduced, with an 80 m approach before it and 100 m after: the trailer
+#: starts 1 m before the bridge and ends 99 m past its start, so the approach behind it
+#: comes to rest while the bridge rings.
+CASE = {**ONE_SPAN, "reduction.method": "none", "approach.length_before": 80.0,
+        "approach.length_after": 100.0, "analysis.duration": 1.8}
+#: The same by PEM on 12 wavenumbers of each component.
+PEM = {**CASE, "analysis.method": "pem", "irregularity.n_wavenumbers": 12,
+       "irregularity.grid": "log_wavelength", "analysis.workers": 1}
+#: The window's reach behind and ahead of the train [m] (the default).
+REACH = 40.0
+
+
+def _ranges(monkeypatch) -> list:
+    """Record every active range (lo, hi, n) the runs form."""
+    seen = []
+    real = window.ActiveWindow._set
+
+    def spy(self, lo, hi):
+        seen.append((lo, hi, len(self.x)))
+        return real(self, lo, hi)
+
+    monkeypatch.setattr(window.ActiveWindow, "_set", spy)
+    return seen
+
+
+def test_structure_positions_and_the_sorted_half_bases():
+    """Every coordinate of an unreduced structure has a position on the line; the mirror
+    halves list their coordinates in ascending position, and a half coordinate's position
+    is that of the DOFs it combines."""
+    S = build_structure(load_case(overrides=CASE))
+    x = S.coordinate_x()
+    assert np.all(np.isfinite(x))
+    assert x.min() == -80.0 and x.max() == 110.0
+    rs = det.setup(load_case(overrides=CASE))
+    m = rs.model.mirror
+    Ms = structure_mirror(S)
+    for p in (1, -1):
+        P, xp = m.bases[p], m.positions[p]
+        assert np.all(np.diff(xp) >= 0)
+        A = abs(P).tocsc()
+        for j in range(0, P.shape[1], 97):
+            dofs = A.indices[A.indptr[j]:A.indptr[j + 1]]
+            assert np.all(x[dofs] == xp[j])
+        # still an orthonormal basis of the same half
+        assert abs(P.T @ P - np.eye(P.shape[1])).max() < 1e-14
+        assert abs(Ms.matrix() @ P - p * P).max() < 1e-14
+
+
+#: The responses compared.
+NAMES = ("girder_disp_z", "girder_acc_z", "rail_disp_z", "slab_disp_z", "wheel_force_z",
+         "wheel_force_y", "carbody_acc_z", "derailment_coefficient", "offload_factor")
+
+
+def _errors(ds, ref) -> dict:
+    """max |ds − ref| / max |ref| of every compared response."""
+    return {n: float(np.abs(ds[n].values - ref[n].values).max()
+                     / np.abs(ref[n].values).max()) for n in NAMES}
+
+
+def test_the_windowed_deterministic_run_equals_the_whole_structure(monkeypatch):
+    """The train's weight, one span between long approaches: every standard response with
+    the window equals the run on the whole structure to 1e-5 of its max (measured: at
+    most 4.9e-6, offload_factor), while the window held a part of the structure only.
+    The error falls with the reach: 20 m gives a hundred times more (4.7e-4 measured),
+    the decay of the track's response ahead of and behind the train."""
+    seen = _ranges(monkeypatch)
+    whole = det.run_deterministic(load_case(overrides=CASE))
+    err = _errors(det.run_deterministic(load_case(overrides={**CASE,
+                                                             "analysis.window_m": REACH})),
+                  whole)
+    assert len(seen) >= 2 and all(hi - lo < n for lo, hi, n in seen)
+    assert max(err.values()) <= 1e-5, err
+    short = _errors(det.run_deterministic(load_case(overrides={**CASE,
+                                                               "analysis.window_m": 20.0})),
+                    whole)
+    assert max(short.values()) >= 10 * max(err.values()), (short, err)
+
+
+def test_the_track_behind_the_train_leaves_once_at_rest(monkeypatch):
+    """With a rest tolerance of 1e-4 the approach behind this trailer leaves the window
+    while the run goes on (with the default 1e-6 it still rings above it when the run
+    ends): the back edge moves on, and the responses stay within 1e-5 of the whole
+    structure's (measured: at most 4.9e-6)."""
+    monkeypatch.setattr(det, "WindowSpec", partial(window.WindowSpec, tol=1e-4))
+    seen = _ranges(monkeypatch)
+    err = _errors(det.run_deterministic(load_case(overrides={**CASE,
+                                                             "analysis.window_m": REACH})),
+                  det.run_deterministic(load_case(overrides=CASE)))
+    assert seen[-1][0] > seen[0][0]
+    assert max(err.values()) <= 1e-5, err
+
+
+def test_the_windowed_pem_equals_the_whole_structure(monkeypatch):
+    """PEM, four components, the default reach: σ², its rate and the mean of every
+    standard response with the window equal the whole structure's, each to its bound of
+    its max (measured: σ² 8.9e-6, girder_acc_y; σ̇² 8.3e-5, girder_acc_y; mean 4.9e-6,
+    wheel_force_y).  The lateral girder and car-body means are 0 by symmetry (round-off
+    in both runs) and are left out."""
+    seen = _ranges(monkeypatch)
+    windowed = pseudo_moments(random_setup(load_case(overrides={**PEM,
+                                                                "analysis.window_m": REACH})))
+    assert seen and all(hi - lo < n for lo, hi, n in seen)
+    whole = pseudo_moments(random_setup(load_case(overrides=PEM)))
+    zero = ("girder_disp_y", "girder_acc_y", "carbody_acc_y")
+    for kind, bound in (("var", 2e-5), ("var_dot", 2e-4), ("mean", 1e-5)):
+        for name, want in getattr(whole, kind).items():
+            if kind == "mean" and name in zero:
+                continue
+            got = getattr(windowed, kind)[name]
+            assert np.abs(got - want).max() <= bound * np.abs(want).max(), (kind, name)
+
+
+def test_a_moving_coordinate_behind_the_train_stays_in_the_window():
+    """The back edge stops at the first coordinate behind the train that still moves (the
+    start of its position), and a row outside the window is refused by name."""
+    rs = det.setup(load_case(overrides={**CASE, "analysis.window_m": REACH}))
+    half = rs.model.mirror.half(rs.model, 1)
+    w = window.ActiveWindow.of(half, 1.0, 1e-3, 1e-6)
+    assert w is not None
+    x = half.x_s
+    w.start(np.array([-10.0, 10.0]))
+    assert x[w.lo] == -50.0 and x[w.lo - 1] < -50.0     # REACH behind the last wheel
+    n = len(x)
+    u, v, a = (np.ones((n, 3)) for _ in range(3))
+    moving = int(np.searchsorted(x, -40.0))            # first row at x = -40 m
+    for s in (u, v, a):
+        s[w.lo:] = 0.0
+    v[moving + 1, 2] = 1.0                              # a row at -40 m still moves
+    v[np.searchsorted(x, 0.0)] = 1e5                    # the state's peak, on the bridge
+    lo0 = w.lo
+    assert w.update(np.array([30.0, 50.0]), (u, v, a))
+    assert w.lo == moving and x[w.lo] == -40.0
+    assert not u[lo0:moving].any() and u[:lo0].all()    # the rows that left are zeroed
+    assert w.hi - w.lo == w.model.n_s == w.S.n
+    rows = half.contact(0.0)
+    with pytest.raises(ModelError, match="outside the active window"):
+        rows.window(int(np.searchsorted(x, 0.0)), 10)

@@ -156,6 +156,8 @@ class Estimate:
         name → bytes.
     notes : tuple of str
         Remarks (what is not counted).
+    window : float
+        Time-averaged share of the structure in the active window (1: none).
     """
 
     method: str
@@ -179,6 +181,7 @@ class Estimate:
     memory: float = 0.0
     memory_parts: dict = field(default_factory=dict)
     notes: tuple = ()
+    window: float = 1.0
 
     def lines(self, available: float | None = None) -> list[str]:
         """The estimate as the lines ``modaltsb describe`` prints.
@@ -203,8 +206,10 @@ class Estimate:
             coords = "coordinates counted in the run"
         else:
             coords = f"{self.n_coordinates:,} coordinates"
+        active = (f", {self.window:.0%} of them on average in the active window"
+                  if self.window < 1.0 else "")
         out.append(f"structure      {self.n_dofs:,} DOFs (unreduced FE model); "
-                   f"{coords} in the time integration")
+                   f"{coords} in the time integration{active}")
         kept = [f"{c.kind} {c.n_modes}" for c in self.components if c.n_modes is not None]
         if kept:
             out.append(f"modes kept     fixed-interface modes per component: {', '.join(kept)}")
@@ -478,6 +483,45 @@ def _time_grid(case: Case, blocks) -> tuple[float, int, float]:
     return dt, max(1, int(math.ceil(duration / dt - 1e-9))), duration
 
 
+def window_fraction(case: Case, blocks, duration: float) -> float:
+    """Time average of the share of the track inside the active window
+    (:mod:`modaltsb.solvers.window`) over the run, or 1 without a window.
+
+    The front edge is ``analysis.window_m`` (plus the 10 m step) beyond the first wheel or
+    the bridge's end, whichever is further; the back edge the same distance behind the last
+    wheel, but no further than the bridge's start: the approach next to a bridge moves with
+    it (on the default case the edge stopped 2.8 m before the bridge, measured).
+
+    Parameters
+    ----------
+    case : Case
+        The case.
+    blocks : list
+        (vehicle block, x of its front at t = 0 [m]) of each vehicle.
+    duration : float
+        Simulated time [s].
+
+    Returns
+    -------
+    float
+        In (0, 1].
+    """
+    import numpy as np
+
+    w = case.analysis.window_m
+    x0 = -case.approach.length_before
+    bridge = case.bridge.n_spans * case.bridge.span_length
+    x1 = bridge + case.approach.length_after
+    axles = [front + x for b, front in blocks for x in b.axle_x]
+    if w <= 0 or not axles or x1 <= x0:
+        return 1.0
+    t = np.linspace(0.0, duration, 201)
+    v = case.analysis.speed_kmh / 3.6
+    hi = np.minimum(x1, np.maximum(max(axles) + v * t, bridge) + w + 10.0)
+    lo = np.maximum(x0, np.minimum(min(axles) + v * t - w, 0.0))
+    return float(np.mean(np.clip(hi - lo, 0.0, x1 - x0)) / (x1 - x0))
+
+
 def _response_elements(case: Case, n_cars: int, n_wheelsets: int) -> int:
     """Response values per output time (the standard responses of docs/results.md)."""
     b = case.bridge
@@ -527,6 +571,10 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
     if count_modes and r.method == "craig_bampton":
         comps = reduced_counts(case, comps)
     dt, n_steps, duration = _time_grid(case, blocks)
+    # the active window runs on the mirror halves of the FE model (not Monte Carlo's whole)
+    window = (window_fraction(case, blocks, duration)
+              if r.method == "none" and r.system_modes != "truncated"
+              and method != "monte_carlo" else 1.0)
     n_t = n_steps + 1
     notes = []
 
@@ -607,7 +655,8 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
     else:
         # a profile has no mirror parity: the whole structure is solved
         per_dof = _c("step_per_dof_whole" if case.irregularity.profile else "step_per_dof")
-        base_step = (_c("step_base") + per_dof * (n_modes if modal else n_dofs)
+        base_step = (_c("step_base") + per_dof * (n_modes if modal else n_dofs * (
+                         1.0 if case.irregularity.profile else window))
                      + _c("step_per_input") * n_r)
     if method == "deterministic":
         tp["time steps"] = n_steps * base_step
@@ -618,7 +667,7 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
         else:
             whole = method == "monte_carlo"      # PEM's pseudo columns: mirror halves
             per_col = (_c("column_fe_per_dof") * (n_coord if n_coord is not None else n_dofs)
-                       * (_c("column_fe_whole") if whole else 1.0)
+                       * (_c("column_fe_whole") if whole else window)
                        + _c("column_fe_per_input") * n_r)
         if method == "monte_carlo":
             per_col += (_c("mc_harmonic") * n_r * case.irregularity.n_wavenumbers
@@ -661,4 +710,4 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
                          f"{format_bytes(run_peak)}")
     return Estimate(method, comps, n_dofs, n_coord, n_modes, n_vehicles, n_wheelsets, n_q,
                     n_r, dt, n_steps, duration, n_col, col_text, n_blocks, workers, time_s,
-                    tp, memory, mp, tuple(notes))
+                    tp, memory, mp, tuple(notes), window)

@@ -192,3 +192,24 @@ def test_staged_solves_equal_two_full_solves():
         with pytest.raises(RuntimeError, match="out of order"):
             first.read(rows)                                   # ended by the second start
         assert np.abs(second.read(rows) - p_ref).max() <= 1e-13 * np.abs(p_ref).max()
+
+
+def test_newmark_updates_in_one_pass_equal_the_axpy_form():
+    """The compiled predictors (u + c_uv v + c_ua a, v + c_va a) and correctors (u + c_u a,
+    v + c_v a) equal the NumPy expressions for real and complex C-ordered states and for
+    strided views (the fallback), to round-off."""
+    from modaltsb.solvers.products import correct_in_place, predict_in_place
+    rng = np.random.default_rng(3)
+    for cplx in (False, True):
+        u, v, a = (rng.standard_normal((50, 6)) + (1j * rng.standard_normal((50, 6))
+                                                   if cplx else 0) for _ in range(3))
+        for view in (slice(None), slice(None, None, 2)):
+            uu, vv = u.copy(), v.copy()
+            predict_in_place(uu[view], vv[view], a[view], 0.3, 0.02, 0.5)
+            assert np.allclose(uu[view], u[view] + 0.3 * v[view] + 0.02 * a[view],
+                               rtol=1e-15, atol=1e-15)
+            assert np.allclose(vv[view], v[view] + 0.5 * a[view], rtol=1e-15, atol=1e-15)
+            correct_in_place(uu[view], vv[view], a[view], 0.25, 0.5)
+            assert np.allclose(uu[view], u[view] + 0.3 * v[view] + 0.27 * a[view],
+                               rtol=1e-14, atol=1e-14)
+            assert np.allclose(vv[view], v[view] + 1.0 * a[view], rtol=1e-14, atol=1e-14)

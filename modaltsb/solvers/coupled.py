@@ -45,13 +45,12 @@ from modaltsb.solvers.compliance import Compliance
 from modaltsb.solvers.factor import factorize
 from modaltsb.solvers.mirror import excitation_parity
 from modaltsb.solvers.newmark import Scheme
-from modaltsb.solvers.products import internal_force
+from modaltsb.solvers.products import correct_in_place, internal_force, predict_in_place
 from modaltsb.solvers.system import (
     CoupledModel,
     Excitation,
     SmallOps,
     StepRecord,
-    axpy,
     check_finite,
     contact_solve,
     irregularity,
@@ -229,7 +228,8 @@ def _integrate(model, excitation, dt, n_steps, scheme, record, record_every, pro
     # columns on the half model, modaltsb.solvers.mirror.Mirror.half)
     excitation_parity(model, excitation)
     # Newmark (α_f = 0): the structural predictors and correctors update u and v in place
-    # (BLAS axpy), so the arrays of a StepRecord are valid during the record callback only
+    # (one compiled pass each), so the arrays of a StepRecord are valid during the record
+    # callback only
     in_place = af == 0 and n_s > 0
     # the active window (Newmark only): the structure is integrated on the coordinates
     # lo … hi − 1 near the train (model_w, rows.window), the rest held at rest
@@ -287,9 +287,7 @@ def _integrate(model, excitation, dt, n_steps, scheme, record, record_every, pro
             rows_w, u_w, v_w, a_w = rows, u_s, v_s, a_s
         irr = step_irregularity(model, excitation, t1, dt, af)
         if in_place:                 # u, v become the predictors: no state-sized temporaries
-            axpy(c_uv, v_w, u_w)
-            axpy(c_ua, a_w, u_w)
-            axpy(c_va, a_w, v_w)
+            predict_in_place(u_w, v_w, a_w, c_uv, c_ua, c_va)
             up_s = uw_s = u_w
             vp_s = vw_s = v_w
         else:
@@ -302,8 +300,7 @@ def _integrate(model, excitation, dt, n_steps, scheme, record, record_every, pro
         a1_s, a1_v = _eliminate(model_w, rows_w, comp, S_lu, ops, g_s, g_v,
                                 None if win is None else a_w)
         if in_place:
-            axpy(beta * dt * dt, a1_s, up_s)
-            axpy(gamma_n * dt, a1_s, vp_s)
+            correct_in_place(up_s, vp_s, a1_s, beta * dt * dt, gamma_n * dt)
         else:
             u_s, v_s = up_s + beta * dt * dt * a1_s, vp_s + gamma_n * dt * a1_s
         u_v, v_v = up_v + beta * dt * dt * a1_v, vp_v + gamma_n * dt * a1_v

@@ -16,7 +16,7 @@ import scipy.sparse as sp
 
 from modaltsb.solvers.system import spmm
 
-__all__ = ["internal_force"]
+__all__ = ["internal_force", "predict_in_place", "correct_in_place"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -74,3 +74,75 @@ def internal_force(K, C, wu: float, u: np.ndarray, wv: float, v: np.ndarray) -> 
     if wv:
         out -= wv * spmm(C, v)
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _predict(u, v, a, c_uv, c_ua, c_va):  # pragma: no cover
+    """u += c_uv v + c_ua a, v += c_va a, in one pass (flat arrays)."""
+    for i in range(u.shape[0]):
+        ai = a[i]
+        vi = v[i]
+        u[i] += c_uv * vi + c_ua * ai
+        v[i] = vi + c_va * ai
+
+
+@numba.njit(cache=True, nogil=True)
+def _correct(u, v, a, c_u, c_v):  # pragma: no cover
+    """u += c_u a, v += c_v a, in one pass (flat arrays)."""
+    for i in range(u.shape[0]):
+        ai = a[i]
+        u[i] += c_u * ai
+        v[i] += c_v * ai
+
+
+def _flat(*xs) -> tuple | None:
+    """The arrays as flat views when all are C-ordered of one float64 or complex128
+    dtype and shape, else None."""
+    x0 = xs[0]
+    if x0.dtype not in (np.float64, np.complex128) or any(
+            x.dtype != x0.dtype or x.shape != x0.shape or not x.flags.c_contiguous
+            for x in xs):
+        return None
+    return tuple(x.reshape(-1) for x in xs)
+
+
+def predict_in_place(u: np.ndarray, v: np.ndarray, a: np.ndarray, c_uv: float,
+                     c_ua: float, c_va: float) -> None:
+    """The Newmark predictors in place: u ← u + c_uv v + c_ua a, v ← v + c_va a.
+
+    One compiled pass over the three states instead of three BLAS axpy (docs/performance.md).
+
+    Parameters
+    ----------
+    u, v, a : ndarray
+        Displacement, velocity and acceleration (same shape and dtype); u and v updated.
+    c_uv, c_ua, c_va : float
+        Coefficients (:func:`modaltsb.solvers.system.predictor_coefficients`).
+    """
+    flat = _flat(u, v, a)
+    if flat is None:
+        u += c_uv * v + c_ua * a
+        v += c_va * a
+    else:
+        _predict(*flat, float(c_uv), float(c_ua), float(c_va))
+
+
+def correct_in_place(u: np.ndarray, v: np.ndarray, a: np.ndarray, c_u: float,
+                     c_v: float) -> None:
+    """The Newmark correctors in place: u ← u + c_u a, v ← v + c_v a, in one pass.
+
+    Parameters
+    ----------
+    u, v : ndarray
+        Predicted displacement and velocity, updated.
+    a : ndarray
+        The new acceleration (same shape and dtype).
+    c_u, c_v : float
+        β Δt² and γ Δt.
+    """
+    flat = _flat(u, v, a)
+    if flat is None:
+        u += c_u * a
+        v += c_v * a
+    else:
+        _correct(*flat, float(c_u), float(c_v))

@@ -13,6 +13,7 @@ from each other, except for the one dispatch in :func:`modaltsb.solvers.coupled.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Callable
 
 import numpy as np
@@ -104,6 +105,11 @@ class CoupledModel:
     @property
     def n_r(self) -> int:
         return len(self.x0)
+
+    @cached_property
+    def vehicle_blocks(self):
+        """The vehicle-side operator by car blocks (:func:`vehicle_operator`), or None."""
+        return vehicle_operator(self)
 
     def positions(self, t: float) -> np.ndarray:
         """x of every rail input at time t [m]."""
@@ -367,6 +373,115 @@ def check_finite(model: CoupledModel, n: int, t1: float, *states: np.ndarray) ->
                               f"input at x = {model.positions(t1).max():.3f} m)")
 
 
+#: The vehicle-side operator's blocks, in the order of its operand
+#: [r̈; ṙ; ṙ_e; r; q̇_v; q_v; q̈_v]: rows on the rails, rows on the vehicle DOFs.
+_RAIL_ROWS = ("M_rr", "C_rr", "C_re", "K_rr", "C_rq", "K_rq", "M_rq")
+_VEHICLE_ROWS = ("M_qr", "C_qr", "C_qe", "K_qr", "C_v", "K_v", "M_v")
+
+
+@dataclass(frozen=True, eq=False)
+class VehicleOperator:
+    """[ρ; h] = [[M_rr C_rr C_re K_rr C_rq K_rq M_rq]; [M_qr C_qr C_qe K_qr C_v K_v M_v]]
+    [r̈; ṙ; ṙ_e; r; q̇_v; q_v; q̈_v] by the blocks of a train's cars.
+
+    A car's inputs and DOFs couple only among themselves, so the fourteen dense blocks of
+    the coupled model are block-diagonal by car.  When every car has as many inputs and
+    DOFs as the others, numbered car after car, an operand part is a stack of the cars'
+    parts (a reshape, no copy), and one batched product per part does the work of two
+    dense ones: 1.7 against 5.0 ms for the seven parts and 400 columns of the default
+    train (an eighth of the flops; measured, docs/performance.md).
+
+    Attributes
+    ----------
+    blocks : tuple of ndarray
+        Per operand part, the cars' blocks (n_b, w_r + w_v, w_j): rows on the car's w_r
+        inputs, then on its w_v DOFs; w_j = w_r for the input parts, w_v for the others.
+    n_b, w_r, w_v : int
+        Cars, inputs of a car and DOFs of a car.
+    """
+
+    blocks: tuple
+    n_b: int
+    w_r: int
+    w_v: int
+
+    def apply(self, parts: tuple, a_v=None, rail_only: bool = False):
+        """(ρ, h) for the operand parts (r̈, ṙ, ṙ_e, r, q̇_v, q_v) and q̈_v (None: no
+        acceleration term).
+
+        Parameters
+        ----------
+        parts : tuple of ndarray
+            Six arrays (n_r or n_v, n_col), in the operand's order.
+        a_v : ndarray (n_v, n_col), optional
+            Vehicle accelerations.
+        rail_only : bool
+            Form ρ only (h is then None).
+
+        Returns
+        -------
+        rho : ndarray (n_r, n_col)
+        h : ndarray (n_v, n_col) or None
+        """
+        parts = parts + ((a_v,) if a_v is not None else ())
+        k = parts[0].shape[1:]
+        rows = slice(0, self.w_r) if rail_only else slice(None)
+        acc = tmp = None
+        for A, x in zip(self.blocks, parts):
+            y = x.reshape((self.n_b, -1) + k)
+            if acc is None:
+                acc = np.matmul(A[:, rows], y)
+                tmp = np.empty_like(acc)
+            elif np.result_type(A, y) == acc.dtype:
+                acc += np.matmul(A[:, rows], y, out=tmp)
+            else:
+                acc = acc + np.matmul(A[:, rows], y)
+        rho = acc[:, :self.w_r].reshape((-1,) + k)
+        return rho, None if rail_only else acc[:, self.w_r:].reshape((-1,) + k)
+
+
+def vehicle_operator(model: CoupledModel) -> VehicleOperator | None:
+    """The car blocks of the model's vehicle-side operator, or None when the inputs and
+    DOFs form a single block, or blocks of unequal sizes or not numbered car by car.
+
+    Parameters
+    ----------
+    model : CoupledModel
+        The coupled system.
+
+    Returns
+    -------
+    VehicleOperator or None
+    """
+    from scipy.sparse.csgraph import connected_components
+    n_r, n_v = model.n_r, model.n_v
+    if not n_r or not n_v:
+        return None
+    A = np.zeros((n_r + n_v, n_r + n_v), bool)       # inputs, then vehicle DOFs
+    for i, (rname, qname) in enumerate(zip(_RAIL_ROWS, _VEHICLE_ROWS)):
+        cols = slice(0, n_r) if i < 4 else slice(n_r, None)
+        A[:n_r, cols] |= getattr(model, rname) != 0
+        A[n_r:, cols] |= getattr(model, qname) != 0
+    n_b, label = connected_components(sp.csr_matrix(A | A.T), directed=False)
+    if n_b < 2 or n_r % n_b or n_v % n_b:
+        return None
+    w_r, w_v = n_r // n_b, n_v // n_b
+    # car b must own inputs b w_r … and DOFs b w_v …, in the order of its label
+    first = label[np.arange(n_b) * w_r]
+    if (not np.array_equal(label[:n_r], np.repeat(first, w_r))
+            or not np.array_equal(label[n_r:], np.repeat(first, w_v))):
+        return None
+    blocks = []
+    for j, (rname, qname) in enumerate(zip(_RAIL_ROWS, _VEHICLE_ROWS)):
+        w = w_r if j < 4 else w_v
+        Ar = getattr(model, rname).reshape(n_b, w_r, n_b, w)
+        Aq = getattr(model, qname).reshape(n_b, w_v, n_b, w)
+        b = np.arange(n_b)
+        blocks.append(np.ascontiguousarray(
+            np.concatenate([Ar[b, :, b], Aq[b, :, b]], axis=1)))
+    return VehicleOperator(tuple(blocks), n_b, w_r, w_v)
+
+
 def rail_force(model, gamma, u_v, v_v, a_v, r, r_dot, r_ddot, re_dot):
     """F_r: force of the vehicles on the rails along +z/+y at each input [N].
 
@@ -388,6 +503,10 @@ def rail_force(model, gamma, u_v, v_v, a_v, r, r_dot, r_ddot, re_dot):
     ndarray (n_r, n_col)
         F_r [N].
     """
+    op = model.vehicle_blocks
+    if op is not None:
+        rho, _ = op.apply((r_ddot, r_dot, re_dot, r, v_v, u_v), a_v, rail_only=True)
+        return np.outer(model.f_r, gamma) - rho
     return (np.outer(model.f_r, gamma) - model.M_rq @ a_v - model.M_rr @ r_ddot
             - model.C_rq @ v_v - model.C_rr @ r_dot - model.C_re @ re_dot
             - model.K_rq @ u_v - model.K_rr @ r)
@@ -416,6 +535,11 @@ def vehicle_terms(model, gamma, ra, rv, re, ru, wa, wv, wu, a_v, v_v, u_v):
     g_v : ndarray (n_v, n_col)
         Vehicle part of the residual [N].
     """
+    op = model.vehicle_blocks
+    if op is not None:
+        rho, h = op.apply((ra, rv, re, ru, _scaled(wv, v_v), _scaled(wu, u_v)),
+                          _scaled(wa, a_v) if wa else None)
+        return np.outer(model.f_r, gamma) - rho, np.outer(model.f_q, gamma) - h
     rho = (model.M_rr @ ra + model.C_rr @ rv + model.C_re @ re + model.K_rr @ ru
            + weighted(wv, model.C_rq, v_v) + weighted(wu, model.K_rq, u_v))
     g_v = (np.outer(model.f_q, gamma) - weighted(wv, model.C_v, v_v)
@@ -425,6 +549,11 @@ def vehicle_terms(model, gamma, ra, rv, re, ru, wa, wv, wu, a_v, v_v, u_v):
         rho += wa * (model.M_rq @ a_v)
         g_v -= wa * (model.M_v @ a_v)
     return np.outer(model.f_r, gamma) - rho, g_v
+
+
+def _scaled(w: float, x: np.ndarray) -> np.ndarray:
+    """w x, without a copy for w = 1."""
+    return x if w == 1.0 else w * x
 
 
 def spmm(A, x: np.ndarray) -> np.ndarray:

@@ -508,6 +508,8 @@ def window_fraction(case: Case, blocks, duration: float) -> float:
     """
     import numpy as np
 
+    from modaltsb.solvers.window import WindowSpec
+
     w = case.analysis.window_m
     x0 = -case.approach.length_before
     bridge = case.bridge.n_spans * case.bridge.span_length
@@ -517,7 +519,7 @@ def window_fraction(case: Case, blocks, duration: float) -> float:
         return 1.0
     t = np.linspace(0.0, duration, 201)
     v = case.analysis.speed_kmh / 3.6
-    hi = np.minimum(x1, np.maximum(max(axles) + v * t, bridge) + w + 10.0)
+    hi = np.minimum(x1, np.maximum(max(axles) + v * t, bridge) + w + WindowSpec(w, w).step)
     lo = np.maximum(x0, np.minimum(min(axles) + v * t - w, 0.0))
     return float(np.mean(np.clip(hi - lo, 0.0, x1 - x0)) / (x1 - x0))
 

@@ -110,6 +110,7 @@ class ActiveWindow:
         self.lo, self.hi = 0, 0
         self.changes = 0
         self.model = self.S = self.solver = None
+        self._retry = -np.inf    # the last wheel's x from which a failed back edge retries
 
     @classmethod
     def of(cls, model, cm: float, cc: float, ck: float):
@@ -153,9 +154,12 @@ class ActiveWindow:
         lo, hi = self.lo, self.hi
         if x[hi - 1] < max(positions.max(), spec.keep_to) + spec.ahead and hi < len(x):
             hi = self._front(positions)
-        back = int(np.searchsorted(x, positions.min() - spec.behind, side="left"))
-        if back > lo and x[back - 1] - x[lo] >= spec.step:
+        rear = positions.min()
+        back = int(np.searchsorted(x, rear - spec.behind, side="left"))
+        if back > lo and x[back - 1] - x[lo] >= spec.step and rear >= self._retry:
             lo = self._rest_until(lo, back, states)
+            if lo == self.lo:        # still moving: test again once the train is a step on
+                self._retry = rear + spec.step
         if (lo, hi) == (self.lo, self.hi):
             return False
         for s in states:

@@ -299,10 +299,10 @@ class Analysis:
                             "sets the automatic dt and the coarsest dt allowed", "Hz", gt=0,
                             le=10000)
     window_m: float = key("active window: only the structure from this far behind the "
-                          "last wheel to this far ahead of the first is integrated, the "
-                          "rest held at rest (coordinates behind leave once at rest to "
-                          "1e-6; 0: off, the whole structure)", "m", ge=20, le=10000,
-                          zero=True)
+                          "last wheel to this far ahead of the first wheel or the bridge's "
+                          "end is integrated, the rest held at rest (coordinates behind "
+                          "leave once at rest to 1e-6; Newmark; 0: off, the whole "
+                          "structure)", "m", ge=20, le=10000, zero=True)
     run_in: float = key("the leading axle starts at x = -run_in", "m", ge=0, le=5000)
     run_out: float = key("the run ends when the last axle is run_out past the last bearing "
                          "line", "m", ge=0, le=5000)

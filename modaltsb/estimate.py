@@ -576,7 +576,8 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
     # the active window runs on the mirror halves of the FE model (not Monte Carlo's whole)
     window = (window_fraction(case, blocks, duration)
               if r.method == "none" and r.system_modes != "truncated"
-              and method != "monte_carlo" else 1.0)
+              and a.integrator == "newmark" and method != "monte_carlo"
+              and not (method == "deterministic" and case.irregularity.profile) else 1.0)
     n_t = n_steps + 1
     notes = []
 

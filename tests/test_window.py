@@ -21,7 +21,7 @@ from cases import ONE_SPAN
 #: starts 1 m before the bridge and ends 99 m past its start, so the approach behind it
 #: comes to rest while the bridge rings.
 CASE = {**ONE_SPAN, "reduction.method": "none", "approach.length_before": 80.0,
-        "approach.length_after": 100.0, "analysis.duration": 1.8}
+        "approach.length_after": 100.0, "analysis.duration": 1.8, "analysis.window_m": 0.0}
 #: The same by PEM on 12 wavenumbers of each component.
 PEM = {**CASE, "analysis.method": "pem", "irregularity.n_wavenumbers": 12,
        "irregularity.grid": "log_wavelength", "analysis.workers": 1}
@@ -84,11 +84,12 @@ def test_the_windowed_deterministic_run_equals_the_whole_structure(monkeypatch):
     the decay of the track's response ahead of and behind the train."""
     seen = _ranges(monkeypatch)
     whole = det.run_deterministic(load_case(overrides=CASE))
+    assert not seen                                     # the reference: no window
     err = _errors(det.run_deterministic(load_case(overrides={**CASE,
                                                              "analysis.window_m": REACH})),
                   whole)
     assert len(seen) >= 2 and all(hi - lo < n for lo, hi, n in seen)
-    assert max(err.values()) <= 1e-5, err
+    assert 0 < max(err.values()) <= 1e-5, err
     short = _errors(det.run_deterministic(load_case(overrides={**CASE,
                                                                "analysis.window_m": 20.0})),
                     whole)
@@ -102,11 +103,13 @@ def test_the_track_behind_the_train_leaves_once_at_rest(monkeypatch):
     structure's (measured: at most 4.9e-6)."""
     monkeypatch.setattr(det, "WindowSpec", partial(window.WindowSpec, tol=1e-4))
     seen = _ranges(monkeypatch)
+    whole = det.run_deterministic(load_case(overrides=CASE))
+    assert not seen
     err = _errors(det.run_deterministic(load_case(overrides={**CASE,
                                                              "analysis.window_m": REACH})),
-                  det.run_deterministic(load_case(overrides=CASE)))
+                  whole)
     assert seen[-1][0] > seen[0][0]
-    assert max(err.values()) <= 1e-5, err
+    assert 0 < max(err.values()) <= 1e-5, err
 
 
 def test_the_windowed_pem_equals_the_whole_structure(monkeypatch):
@@ -116,10 +119,11 @@ def test_the_windowed_pem_equals_the_whole_structure(monkeypatch):
     wheel_force_y).  The lateral girder and car-body means are 0 by symmetry (round-off
     in both runs) and are left out."""
     seen = _ranges(monkeypatch)
+    whole = pseudo_moments(random_setup(load_case(overrides=PEM)))
+    assert not seen
     windowed = pseudo_moments(random_setup(load_case(overrides={**PEM,
                                                                 "analysis.window_m": REACH})))
     assert seen and all(hi - lo < n for lo, hi, n in seen)
-    whole = pseudo_moments(random_setup(load_case(overrides=PEM)))
     zero = ("girder_disp_y", "girder_acc_y", "carbody_acc_y")
     for kind, bound in (("var", 2e-5), ("var_dot", 2e-4), ("mean", 1e-5)):
         for name, want in getattr(whole, kind).items():
@@ -127,6 +131,7 @@ def test_the_windowed_pem_equals_the_whole_structure(monkeypatch):
                 continue
             got = getattr(windowed, kind)[name]
             assert np.abs(got - want).max() <= bound * np.abs(want).max(), (kind, name)
+    assert any(np.abs(windowed.var[n] - v).max() > 0 for n, v in whole.var.items())
 
 
 def test_a_moving_coordinate_behind_the_train_stays_in_the_window():
@@ -154,3 +159,32 @@ def test_a_moving_coordinate_behind_the_train_stays_in_the_window():
     rows = half.contact(0.0)
     with pytest.raises(ModelError, match="outside the active window"):
         rows.window(int(np.searchsorted(x, 0.0)), 10)
+
+
+def test_the_edges_only_move_on_and_a_failed_back_edge_waits_a_step():
+    """Over a train moving on, the front edge never moves back and always reaches the
+    reach ahead; a back edge that stopped on a moving coordinate is not tested again until
+    the last wheel is a step further on, and then leaves the rows at rest."""
+    rs = det.setup(load_case(overrides={**CASE, "analysis.window_m": REACH}))
+    half = rs.model.mirror.half(rs.model, 1)
+    w = window.ActiveWindow.of(half, 1.0, 1e-3, 1e-6)
+    x = half.x_s
+    w.start(np.array([-10.0, 10.0]))
+    n = len(x)
+    u, v, a = (np.zeros((n, 2)) for _ in range(3))
+    v[np.searchsorted(x, 0.0)] = 1.0                    # the state's peak, on the bridge
+    still = int(np.searchsorted(x, -40.0))
+    v[still] = 1.0                                      # a row at -40 m still moves
+    his = [w.hi]
+    for front in (12.0, 20.0, 31.0, 37.0):
+        w.update(np.array([front - 20.0, front]), (u, v, a))
+        his.append(w.hi)
+        assert x[w.hi - 1] >= max(front, 10.0) + REACH
+    assert his == sorted(his)
+    assert w.lo == still                                # stopped on the moving row
+    retry = w._retry
+    v[still] = 0.0                                      # now at rest, but the train has
+    assert not w.update(np.array([retry - 0.5, retry + 9.5]), (u, v, a))    # not moved on
+    assert w.lo == still
+    assert w.update(np.array([retry, retry + 10.0]), (u, v, a))
+    assert w.lo > still and not u[still:w.lo].any()

@@ -215,6 +215,9 @@ class ContactRows:
         ModelError
             If a row reads a coordinate outside the window.
         """
+        if self.cols is None:
+            raise ValueError("ContactRows.window: rows through a dense basis have no "
+                             "coordinates to renumber")
         live = np.any(self.vals != 0.0, axis=0)
         c = self.cols - lo
         if live.any() and (c[live].min() < 0 or c[live].max() >= n):

@@ -31,6 +31,13 @@ class Compliance:
     any number of right-hand sides (measured, docs/performance.md), and they would hold
     n_s × 3 000 numbers under the default train.
 
+    With the active window (:mod:`modaltsb.solvers.window`) the stepper hands the cache
+    each new range's factor (``lu``); the entries already cached keep the factor they were
+    formed with.  A range reaches ``analysis.window_m`` past every wheel, and S⁻¹ of a load
+    at the rail decays to 4e-8 of its peak at 10 m and below 1e-15 at 40 m (default
+    model, docs/performance.md), so the entries of the default 40 m differ by less than
+    their round-off.
+
     Parameters
     ----------
     lu : Factor

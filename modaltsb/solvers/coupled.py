@@ -65,7 +65,7 @@ from modaltsb.solvers.system import (
     total_inputs,
     vehicle_terms,
 )
-from modaltsb.solvers.window import ActiveWindow
+from modaltsb.solvers.window import ActiveWindow, embed
 from modaltsb.threads import blas_threads
 
 __all__ = ["CoupledModel", "Excitation", "integrate", "StepRecord"]
@@ -153,13 +153,6 @@ def _into(x: np.ndarray, out: np.ndarray | None) -> np.ndarray:
     if out is None:
         return x
     out[...] = x
-    return out
-
-
-def _embed(w: np.ndarray, lo: int, n: int) -> np.ndarray:
-    """A state of the window's rows lo … as a C-ordered full-length one (zero outside)."""
-    out = np.zeros((n,) + w.shape[1:], w.dtype)
-    out[lo:lo + w.shape[0]] = w
     return out
 
 
@@ -260,14 +253,14 @@ def _integrate(model, excitation, dt, n_steps, scheme, record, record_every, pro
     a_s, a_v = _eliminate(model_w, rows0_w, None, M_lu, small_ops(model, 1.0, 0.0, 0.0),
                           g_s, g_v)
     if win is not None:              # full-length states, zero outside the window
-        u_s, v_s, a_s = (_embed(w, lo, n_s) for w in (u_s, v_s, a_s))
+        u_s, v_s, a_s = (embed(np.asarray(w, dtype), lo, n_s) for w in (u_s, v_s, a_s))
     ops = small_ops(model, cm, cc, ck)
     _emit(model, record, 0.0, rows0, gam, irr0, u_s, v_s, a_s, u_v, v_v, a_v)
     # cached compliance columns for the physical rail DOFs (sparse structures); a modal
     # structure solves S_s⁻¹ Bᵀ directly (diagonal or small dense blocks)
     comp = (Compliance(S_lu if win is None else win.solver, model.reader, n_s)
             if n_s and model.modal is None else None)
-    if in_place:
+    if in_place and win is None:     # (the window's states are C-ordered copies already)
         u_s, v_s = np.array(u_s, dtype, order="C"), np.array(v_s, dtype, order="C")
     c_uv, c_ua, c_va = predictor_coefficients(dt, scheme)
     steps = np.arange(1, n_steps + 1)
@@ -278,7 +271,7 @@ def _integrate(model, excitation, dt, n_steps, scheme, record, record_every, pro
         t1 = n * dt
         rows = next(stream)
         if win is not None:          # the step on the window's rows (views of u, v, a)
-            if n % win.spec.every == 0 and win.update(model.positions(t1), (u_s, v_s, a_s)):
+            if win.update(model.positions(t1), (u_s, v_s, a_s), n % win.spec.every == 0):
                 model_w, S_lu, lo, hi = win.model, win.S, win.lo, win.hi
                 comp.lu = win.solver
             rows_w = rows.window(lo, hi - lo)

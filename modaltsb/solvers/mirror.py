@@ -358,6 +358,8 @@ def model_mirror(model, vehicle_labels, input_vehicle, input_axle, input_side,
         xc = (A @ x) / (A @ np.ones(len(x)))      # (the pair's DOFs share their x)
         order = np.argsort(xc, kind="stable")
         bases[p], positions[p] = P[:, order].tocsr(), xc[order]
+    if not all(np.all(np.isfinite(xp)) for xp in positions.values()):
+        positions = {}                            # no position for some coordinate: no window
     return Mirror(Ms, Mv, Mr, bases, positions=positions)
 
 

@@ -388,8 +388,9 @@ class VehicleOperator:
     the coupled model are block-diagonal by car.  When every car has as many inputs and
     DOFs as the others, numbered car after car, an operand part is a stack of the cars'
     parts (a reshape, no copy), and one batched product per part does the work of two
-    dense ones: 1.7 against 5.0 ms for the seven parts and 400 columns of the default
-    train (an eighth of the flops; measured, docs/performance.md).
+    dense ones: the residual's vehicle terms and the rail force for 400 columns of the
+    default train took 1.5 + 0.7 ms against 3.6 + 1.7 ms (an eighth of the flops;
+    measured, docs/performance.md).
 
     Attributes
     ----------
@@ -424,6 +425,8 @@ class VehicleOperator:
         h : ndarray (n_v, n_col) or None
         """
         parts = parts + ((a_v,) if a_v is not None else ())
+        if any(x.ndim != 2 for x in parts):
+            raise ValueError("VehicleOperator.apply: operands of shape (rows, columns)")
         k = parts[0].shape[1:]
         rows = slice(0, self.w_r) if rail_only else slice(None)
         acc = tmp = None
@@ -504,7 +507,7 @@ def rail_force(model, gamma, u_v, v_v, a_v, r, r_dot, r_ddot, re_dot):
         F_r [N].
     """
     op = model.vehicle_blocks
-    if op is not None:
+    if op is not None and r.ndim == 2:
         rho, _ = op.apply((r_ddot, r_dot, re_dot, r, v_v, u_v), a_v, rail_only=True)
         return np.outer(model.f_r, gamma) - rho
     return (np.outer(model.f_r, gamma) - model.M_rq @ a_v - model.M_rr @ r_ddot
@@ -536,7 +539,7 @@ def vehicle_terms(model, gamma, ra, rv, re, ru, wa, wv, wu, a_v, v_v, u_v):
         Vehicle part of the residual [N].
     """
     op = model.vehicle_blocks
-    if op is not None:
+    if op is not None and ra.ndim == 2:
         rho, h = op.apply((ra, rv, re, ru, _scaled(wv, v_v), _scaled(wu, u_v)),
                           _scaled(wa, a_v) if wa else None)
         return np.outer(model.f_r, gamma) - rho, np.outer(model.f_q, gamma) - h

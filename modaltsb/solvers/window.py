@@ -11,11 +11,14 @@ solves the model restricted to it: the matrices' block on the range, its own fac
 the contact rows renumbered (:meth:`~modaltsb.interaction.contact.ContactRows.window`).
 The coordinates outside are held at zero (at rest).
 
-* The front edge is ``ahead`` metres beyond the first wheel; it moves on by ``step``
-  metres at a time, so that a new factor is needed only every ``step`` metres.
+* The front edge is ``ahead`` metres beyond the first wheel or beyond ``keep_to`` (the
+  bridge's far end), whichever is further; it moves on by ``step`` metres at a time, so
+  that a new factor is needed only every ``step`` metres.  It is checked every step.
 * A coordinate behind leaves once it is ``behind`` metres behind the last wheel **and**
   its displacement, velocity and acceleration in every column are below ``tol`` times the
-  largest of the active state (each state on its own).  A bridge still ringing after the
+  largest of the active state (each state on its own, over all the block's columns: a
+  PEM block's columns add up to one σ², so a column small against the block's largest
+  adds little to it; checked every ``every`` steps).  A bridge still ringing after the
   train has left it, or the approach track next to it, fails the test and stays active;
   the window's back edge stops at the first coordinate that fails.
 
@@ -33,7 +36,7 @@ import numpy as np
 
 from modaltsb.solvers.factor import factorize
 
-__all__ = ["WindowSpec", "ActiveWindow"]
+__all__ = ["WindowSpec", "ActiveWindow", "embed"]
 
 
 @dataclass(frozen=True)
@@ -51,7 +54,7 @@ class WindowSpec:
     step : float
         Advance of the front edge at a time [m].
     every : int
-        Steps between two checks of the edges.
+        Steps between two checks of the back edge (the front edge is checked every step).
     keep_to : float
         The front edge is at least ``ahead`` beyond this x [m] (the bridge's far end: a
         bridge carries the train's effect ahead of it along its spans and piers).
@@ -65,6 +68,25 @@ class WindowSpec:
     keep_to: float = -np.inf
 
 
+def embed(w: np.ndarray, lo: int, n: int) -> np.ndarray:
+    """Rows lo … lo + len(w) − 1 of a full-length C-ordered array of n rows, zero elsewhere.
+
+    Parameters
+    ----------
+    w : ndarray (m, ...)
+        The window's rows.
+    lo, n : int
+        First row and full length.
+
+    Returns
+    -------
+    ndarray (n, ...)
+    """
+    out = np.zeros((n,) + w.shape[1:], w.dtype)
+    out[lo:lo + w.shape[0]] = w
+    return out
+
+
 class _WindowSolve:
     """S⁻¹ b on the full coordinates with the window's factor: zero outside it."""
 
@@ -72,9 +94,7 @@ class _WindowSolve:
         self.lu, self.lo, self.hi, self.n = lu, lo, hi, n
 
     def solve(self, b: np.ndarray) -> np.ndarray:
-        out = np.zeros((self.n,) + b.shape[1:], np.result_type(b, float))
-        out[self.lo:self.hi] = self.lu.solve(np.ascontiguousarray(b[self.lo:self.hi]))
-        return out
+        return embed(self.lu.solve(np.ascontiguousarray(b[self.lo:self.hi])), self.lo, self.n)
 
 
 class ActiveWindow:
@@ -121,9 +141,12 @@ class ActiveWindow:
             return None
         return cls(model, cm, cc, ck)
 
+    def _reach(self, positions: np.ndarray) -> float:
+        """The x the front edge must cover: ``ahead`` beyond the first wheel or the bridge."""
+        return max(positions.max(), self.spec.keep_to) + self.spec.ahead
+
     def _front(self, positions: np.ndarray) -> int:
-        front = max(positions.max(), self.spec.keep_to)
-        return int(np.searchsorted(self.x, front + self.spec.ahead + self.spec.step,
+        return int(np.searchsorted(self.x, self._reach(positions) + self.spec.step,
                                    side="right"))
 
     def start(self, positions: np.ndarray) -> None:
@@ -136,14 +159,24 @@ class ActiveWindow:
         w = self.whole
         A = {name: getattr(w, name)[lo:hi, lo:hi].tocsr() for name in ("M_s", "C_s", "K_s")}
         self.model = dataclasses.replace(w, **A, x_s=self.x[lo:hi], window=None)
+        self.model.__dict__["vehicle_blocks"] = w.vehicle_blocks    # the same train
         self.S = factorize(cm * A["M_s"] + cc * A["C_s"] + ck * A["K_s"])
         self.solver = _WindowSolve(self.S, lo, hi, w.n_s)
         self.lo, self.hi = lo, hi
         self.changes += 1
 
-    def update(self, positions: np.ndarray, states) -> bool:
+    def update(self, positions: np.ndarray, states, back_edge: bool = True) -> bool:
         """Move the edges for the wheels at ``positions`` [m]; ``states`` (u, v, a, …:
         full-length arrays, zero outside the range) lose the rows that leave.
+
+        Parameters
+        ----------
+        positions : ndarray (n_r,)
+            x of the rail inputs [m].
+        states : tuple of ndarray (n_s, n_col)
+            The structural states.
+        back_edge : bool
+            Also test the back edge (the rest test reads the active states).
 
         Returns
         -------
@@ -152,11 +185,12 @@ class ActiveWindow:
         """
         spec, x = self.spec, self.x
         lo, hi = self.lo, self.hi
-        if x[hi - 1] < max(positions.max(), spec.keep_to) + spec.ahead and hi < len(x):
+        if x[hi - 1] < self._reach(positions) and hi < len(x):
             hi = self._front(positions)
         rear = positions.min()
         back = int(np.searchsorted(x, rear - spec.behind, side="left"))
-        if back > lo and x[back - 1] - x[lo] >= spec.step and rear >= self._retry:
+        if (back_edge and back > lo and x[back - 1] - x[lo] >= spec.step
+                and rear >= self._retry):
             lo = self._rest_until(lo, back, states)
             if lo == self.lo:        # still moving: test again once the train is a step on
                 self._retry = rear + spec.step

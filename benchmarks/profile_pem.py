@@ -15,13 +15,11 @@ import time
 from modaltsb.case import load_case
 from modaltsb.solvers.pem import run_pem
 
-OVERRIDES: dict = {}
-
 
 def main(steps: int = 40) -> None:
     """Profile ``steps`` steps of the default PEM and print the table."""
     case = load_case(overrides={"analysis.method": "pem", "analysis.workers": 1,
-                                "analysis.duration": steps * 0.0005, **OVERRIDES})
+                                "analysis.duration": steps * 0.0005})
     t = time.perf_counter()
     prof = cProfile.Profile()
     prof.enable()

@@ -188,3 +188,29 @@ def test_the_edges_only_move_on_and_a_failed_back_edge_waits_a_step():
     assert w.lo == still
     assert w.update(np.array([retry, retry + 10.0]), (u, v, a))
     assert w.lo > still and not u[still:w.lo].any()
+
+
+@pytest.mark.parametrize("reach", [20.0, REACH])
+def test_the_compliance_at_the_wheels_is_the_whole_half_s(reach):
+    """The compliance D = R S⁻¹ Rᵀ of the rail DOFs under the wheels, formed with a
+    window's factor (the cache keeps such entries across windows), equals the one formed
+    with the whole half's factor to 1e-13 of its max (measured: 4.5e-18 at 20 and 40 m)."""
+    from modaltsb.solvers.compliance import Compliance
+    from modaltsb.solvers.factor import factorize
+    rs = det.setup(load_case(overrides={**CASE, "analysis.window_m": reach}))
+    half = rs.model.mirror.half(rs.model, 1)
+    dt = 5e-4
+    c = (1.0, 0.5 * dt, 0.25 * dt * dt)                 # Newmark's S at Δt = 0.5 ms
+    w = window.ActiveWindow.of(half, *c)
+    w.start(np.array([-30.0, -10.0]))
+    assert w.hi - w.lo < half.n_s
+    whole = factorize(c[0] * half.M_s + c[1] * half.C_s + c[2] * half.K_s)
+    n_in = len(half.x0)
+    keys = half.reader.keys_between(np.full(n_in, -30.0), np.full(n_in, -10.0))
+    got, want = (Compliance(lu, half.reader, half.n_s) for lu in (w.solver, whole))
+    got._add(keys)
+    want._add(keys)
+    n = want.n
+    assert n == got.n > 0
+    D = want._D[:n, :n]
+    assert np.abs(got._D[:n, :n] - D).max() <= 1e-13 * np.abs(D).max()

@@ -35,8 +35,8 @@ class Compliance:
     each new range's factor (``lu``); the entries already cached keep the factor they were
     formed with.  A range reaches ``analysis.window_m`` past every wheel, and S⁻¹ of a load
     at the rail decays to 4e-8 of its peak at 10 m and below 1e-15 at 40 m (default
-    model, docs/performance.md), so the entries of the default 40 m differ by less than
-    their round-off.
+    model, docs/performance.md), so the entries differ by less than their round-off
+    (4.5e-18 of their max at 20 and 40 m, ``tests/test_window.py``).
 
     Parameters
     ----------

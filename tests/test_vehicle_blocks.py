@@ -65,8 +65,9 @@ def test_the_car_blocks_equal_the_dense_products():
 
 
 def test_one_car_or_unequal_cars_keep_the_dense_products():
-    """One car is a single block, and cars of unequal sizes are not a stack of equal
-    blocks: both keep the dense products (no operator)."""
+    """One car is a single block, cars of unequal sizes are not a stack of equal blocks,
+    and equal cars with interleaved inputs are not numbered car by car: all keep the
+    dense products (no operator)."""
     one = det.setup(load_case(overrides={**ONE_SPAN, "analysis.duration": 0.2})).model
     assert one.vehicle_blocks is None
     model = det.setup(load_case(overrides=CASE)).model
@@ -80,3 +81,13 @@ def test_one_car_or_unequal_cars_keep_the_dense_products():
         **{name: getattr(model, name)[:, keep] for name in ("M_qr", "C_qr", "C_qe",
                                                              "K_qr")})
     assert system.vehicle_operator(cut) is None
+    # equal cars whose inputs are not numbered car by car (two cars' inputs interleaved)
+    p = np.arange(n_r)
+    p[:32] = np.arange(32).reshape(2, 16).T.reshape(-1)
+    mixed = dataclasses.replace(
+        model, x0=model.x0[p], f_r=model.f_r[p],
+        **{name: getattr(model, name)[np.ix_(p, p)]
+           for name in ("M_rr", "C_rr", "C_re", "K_rr")},
+        **{name: getattr(model, name)[p] for name in ("M_rq", "C_rq", "K_rq")},
+        **{name: getattr(model, name)[:, p] for name in ("M_qr", "C_qr", "C_qe", "K_qr")})
+    assert system.vehicle_operator(mixed) is None

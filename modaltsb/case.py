@@ -874,6 +874,15 @@ def _ignored_rules(case: Case) -> list[tuple[str, tuple[str, ...]]]:
         rules.append(("reduction.system_modes = 'none'",
                       ("reduction.system_cutoff_hz", "reduction.system_damping",
                        "reduction.system_residual")))
+    # the active window: Newmark runs on the mirror halves of the unreduced model
+    if a.method == "monte_carlo":
+        rules.append(("analysis.method = 'monte_carlo' (its samples run on the whole "
+                      "structure)", ("analysis.window_m",)))
+    if a.integrator != "newmark":
+        rules.append((f"analysis.integrator = {a.integrator!r}", ("analysis.window_m",)))
+    if r.method != "none" or r.system_modes != "none":
+        rules.append(("a reduced structure (reduction.method or system_modes)",
+                      ("analysis.window_m",)))
     return rules
 
 
@@ -891,8 +900,10 @@ def ignored_keys(case: Case) -> dict[str, str]:
     Monte Carlo, the samples and seed only by Monte Carlo, ``output.psd``, ``psd_every`` and
     ``peak_factor`` only by PEM, ``output.k`` by neither deterministic run; the modulation
     of a deterministic run only with a profile), ``analysis.integrator`` (``rho_inf`` only
-    for generalized-α), ``analysis.dt`` (``steps_per_period`` only for the automatic step)
-    and ``reduction.system_modes`` (the ``system_*`` keys only for truncated system modes).
+    for generalized-α), ``analysis.dt`` (``steps_per_period`` only for the automatic step),
+    ``reduction.system_modes`` (the ``system_*`` keys only for truncated system modes), and
+    ``analysis.window_m``, read only by Newmark runs of PEM or a deterministic case on the
+    unreduced model.
 
     Parameters
     ----------

@@ -442,6 +442,13 @@ def test_keys_the_method_ignores_warn():
     assert set(ignored_keys(mc)) == {"output.psd", "analysis.rho_inf"}
     assert ignored_keys(mc.replace({"analysis.integrator": "generalized_alpha"})) == {
         "output.psd": "analysis.method = 'monte_carlo'"}
+    # the active window is read by Newmark runs on the unreduced model, not Monte Carlo
+    assert ignored_keys(mc.replace({"analysis.window_m": 80.0}))["analysis.window_m"] == (
+        "analysis.method = 'monte_carlo' (its samples run on the whole structure)")
+    assert "analysis.window_m" in ignored_keys(load_case(overrides={
+        **OVERRIDES, "analysis.window_m": 0.0, "reduction.method": "craig_bampton"}))
+    assert "analysis.window_m" not in ignored_keys(load_case(overrides={
+        **OVERRIDES, "analysis.window_m": 80.0, "reduction.method": "none"}))
     # a file that spells out every key at its default warns about none of them
     assert ignored_keys(load_case(overrides={"analysis.method": "pem"})) == {}
     full = load_case(overrides={"analysis.method": "pem"})

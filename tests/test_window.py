@@ -49,7 +49,8 @@ def test_structure_positions_and_the_sorted_half_bases():
     S = build_structure(load_case(overrides=CASE))
     x = S.coordinate_x()
     assert np.all(np.isfinite(x))
-    assert x.min() == -80.0 and x.max() == 110.0
+    end = CASE["bridge.span_length"] + CASE["approach.length_after"]
+    assert x.min() == -CASE["approach.length_before"] and x.max() == end
     rs = det.setup(load_case(overrides=CASE))
     m = rs.model.mirror
     Ms = structure_mirror(S)

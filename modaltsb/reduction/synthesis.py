@@ -68,6 +68,24 @@ def component_key(comp, red) -> tuple:
     return (comp.key, component_reduction(red))
 
 
+def _component_x(red) -> np.ndarray:
+    """x of each reduced coordinate of a component relative to its start [m]: the mean x
+    of the DOFs it moves (NaN for none)."""
+    comp = red.component
+    xd = np.empty(len(comp.labels))
+    for i, label in enumerate(comp.labels):
+        name, node = label.split(".")[:2]
+        m = comp.members[name]
+        if not hasattr(m, "s"):                     # a node (bearing seat)
+            xd[i] = m.position[0]
+        else:
+            xd[i] = 0.0 if m.vertical else m.s[int(node)]
+    P = (sp.csc_matrix(red.T) != 0).astype(float)    # the DOFs each coordinate moves
+    count = np.asarray(P.sum(axis=0)).ravel()
+    total = P.T @ xd
+    return np.divide(total, count, out=np.full(len(count), np.nan), where=count > 0)
+
+
 @dataclass(frozen=True, eq=False)
 class PlacedComponent:
     """A reduced component on the line with the global index of each reduced coordinate.
@@ -212,21 +230,13 @@ class Structure:
         if self.method != "none":
             return None
         x = np.full(self.n_dofs, np.nan)
-        for part in self.parts:
-            comp, x0 = part.component, part.placement.x0
-            xd = np.empty(len(comp.labels))
-            for i, label in enumerate(comp.labels):
-                name, node = label.split(".")[:2]
-                m = comp.members[name]
-                if not hasattr(m, "s"):                     # a node (bearing seat)
-                    xd[i] = x0 + m.position[0]
-                else:
-                    xd[i] = x0 + (0.0 if m.vertical else m.s[int(node)])
-            T = sp.csc_matrix(part.reduced.T)
-            for k, g in enumerate(part.index):
-                dofs = T.indices[T.indptr[k]:T.indptr[k + 1]]
-                if g >= 0 and dofs.size:
-                    x[g] = xd[dofs].mean()
+        local = {}                  # x of each reduced coordinate in its component, once
+        for part in self.parts:     # per distinct reduction (the spans share one)
+            rel = local.get(id(part.reduced))
+            if rel is None:
+                rel = local[id(part.reduced)] = _component_x(part.reduced)
+            ok = part.index >= 0
+            x[part.index[ok]] = part.placement.x0 + rel[ok]
         return x
 
     def physical(self, q: np.ndarray) -> list[np.ndarray]:

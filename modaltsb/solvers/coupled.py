@@ -270,14 +270,12 @@ def _integrate(model, excitation, dt, n_steps, scheme, record, record_every, pro
     for n in range(1, n_steps + 1):
         t1 = n * dt
         rows = next(stream)
-        if win is not None:          # the step on the window's rows (views of u, v, a)
-            if win.update(model.positions(t1), (u_s, v_s, a_s), n % win.spec.every == 0):
-                model_w, S_lu, lo, hi = win.model, win.S, win.lo, win.hi
-                comp.lu = win.solver
-            rows_w = rows.window(lo, hi - lo)
-            u_w, v_w, a_w = u_s[lo:hi], v_s[lo:hi], a_s[lo:hi]
-        else:
-            rows_w, u_w, v_w, a_w = rows, u_s, v_s, a_s
+        if win is not None and win.update(model.positions(t1), (u_s, v_s, a_s),
+                                          n % win.spec.every == 0):
+            model_w, S_lu, lo, hi = win.model, win.S, win.lo, win.hi
+            comp.lu = win.solver
+        rows_w = rows if win is None else rows.window(lo, hi - lo)
+        u_w, v_w, a_w = u_s[lo:hi], v_s[lo:hi], a_s[lo:hi]   # the window's rows (views)
         irr = step_irregularity(model, excitation, t1, dt, af)
         if in_place:                 # u, v become the predictors: no state-sized temporaries
             predict_in_place(u_w, v_w, a_w, c_uv, c_ua, c_va)

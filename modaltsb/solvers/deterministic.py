@@ -267,7 +267,8 @@ def setup(case: Case, cache: MutableMapping | None = None,
         w = case.analysis.window_m
         model = dataclasses.replace(model, mirror=model_mirror(
             model, labels, i_veh, i_axle, i_side, i_dir, S, check_t),
-            window=WindowSpec(w, w, keep_to=_bridge_end(S)) if w > 0 else None)
+            window=WindowSpec(w, w, keep_to=case.bridge.n_spans * case.bridge.span_length)
+            if w > 0 else None)
     v_off = np.cumsum([0] + [b.n_q for b in blocks])
     lateral = -np.ones(len(i_dir), dtype=int)
     for i in range(len(i_dir)):
@@ -297,13 +298,6 @@ def _stack_rows(outputs: dict) -> tuple:
         A = sp.vstack(mats).tocsr() if sp.issparse(mats[0]) else np.vstack(mats)
         return A, sl
     return stack(_DISP_ROWS) + stack(_ACC_ROWS)
-
-
-def _bridge_end(S: Structure) -> float:
-    """x of the far end of the bridge's last span [m] (−inf without spans)."""
-    ends = [p.placement.x0 + p.component.length for p in S.parts
-            if p.placement.kind == "span"]
-    return max(ends, default=-np.inf)
 
 
 def on_half(rs: RunSetup, excitation: Excitation) -> RunSetup:

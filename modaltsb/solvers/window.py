@@ -119,8 +119,6 @@ class ActiveWindow:
     solver : object
         ``solve(b)`` for full-length b with that factor (zero outside the range), for the
         compliance cache.
-    changes : int
-        Factors formed so far.
     """
 
     def __init__(self, model, cm: float, cc: float, ck: float) -> None:
@@ -128,7 +126,6 @@ class ActiveWindow:
         self.x = np.asarray(model.x_s, dtype=float)
         self.c = (cm, cc, ck)
         self.lo, self.hi = 0, 0
-        self.changes = 0
         self.model = self.S = self.solver = None
         self._retry = -np.inf    # the last wheel's x from which a failed back edge retries
 
@@ -163,7 +160,6 @@ class ActiveWindow:
         self.S = factorize(cm * A["M_s"] + cc * A["C_s"] + ck * A["K_s"])
         self.solver = _WindowSolve(self.S, lo, hi, w.n_s)
         self.lo, self.hi = lo, hi
-        self.changes += 1
 
     def update(self, positions: np.ndarray, states, back_edge: bool = True) -> bool:
         """Move the edges for the wheels at ``positions`` [m]; ``states`` (u, v, a, …:
@@ -208,7 +204,7 @@ class ActiveWindow:
         for s in states:
             a = np.abs(s[lo:self.hi])
             peak = a.max()
-            still &= a[:back - lo].reshape(back - lo, -1).max(axis=1) <= self.spec.tol * peak
+            still &= a[:back - lo].max(axis=1) <= self.spec.tol * peak
         moving = np.flatnonzero(~still)
         if not moving.size:
             return back

@@ -12,6 +12,7 @@ paper's bridge.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import math
 import sys
 import time
@@ -23,6 +24,7 @@ import numpy as np
 import xarray as xr
 
 import modaltsb
+from modaltsb.case import case_to_toml
 from modaltsb.convergence import measure
 
 #: The repository's root and the folder of the study results.
@@ -66,16 +68,25 @@ CACHE: dict = {}
 
 @dataclass
 class Run:
-    """One timed run: result, wall time [s], peak memory [B] and its warnings."""
+    """One timed run: result, wall time [s], peak memory [B], its warnings, and where a
+    saved run was read back from (None for a run made now)."""
 
     result: xr.Dataset
     wall_time: float
     peak_memory: float
     warnings: list = field(default_factory=list)
+    read_from: Path | None = None
 
 
-def run(case, cache=None) -> Run:
+def run(case, cache=None, saved=None) -> Run:
     """Run a case, timed, keeping its warnings (one line each).
+
+    With ``saved``, the result is also written to ``saved/<digest>.nc`` (the digest of the
+    case's TOML text), with its wall time, peak memory and warnings as attributes, and a
+    later call with the same case reads it back instead of running again: a long study
+    that is stopped resumes from the runs it has finished.  A file whose ``case``
+    attribute differs from the case (a digest collision, an edited file) is run again
+    and overwritten.
 
     Parameters
     ----------
@@ -83,19 +94,41 @@ def run(case, cache=None) -> Run:
         The case.
     cache : mutable mapping, optional
         Reduced components reused between runs (default :data:`CACHE`).
+    saved : path-like, optional
+        Folder of saved runs (created).
 
     Returns
     -------
     Run
+        ``wall_time`` and ``peak_memory`` of a saved run are those it was made with.
     """
+    path = None
+    if saved is not None:
+        text = case_to_toml(case)
+        path = Path(saved) / f"{hashlib.sha256(text.encode()).hexdigest()[:20]}.nc"
+        if path.is_file():
+            ds = modaltsb.open_result(path)
+            if ds.attrs.get("case") == text:
+                a = ds.attrs
+                return Run(ds, float(a["study_wall_time"]), float(a["study_peak_memory"]),
+                           [w for w in str(a.get("study_warnings", "")).split("\n") if w],
+                           path)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         m = measure(lambda: modaltsb.run(case, CACHE if cache is None else cache))
     for w in caught:
         if not issubclass(w.category, modaltsb.case.CaseWarning):
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-    return Run(m.result, m.wall_time, m.peak_memory,
-               [" ".join(str(w.message).split()) for w in caught])
+    said = [" ".join(str(w.message).split()) for w in caught]
+    if path is not None:
+        from modaltsb.results import write_netcdf
+
+        path.parent.mkdir(parents=True, exist_ok=True)
+        ds = m.result.copy()
+        ds.attrs.update({"study_wall_time": m.wall_time, "study_peak_memory": m.peak_memory,
+                         "study_warnings": "\n".join(said)})
+        write_netcdf(ds, path, overwrite=True)
+    return Run(m.result, m.wall_time, m.peak_memory, said)
 
 
 def command(script: str, full: bool, overrides=None) -> str:

@@ -15,7 +15,10 @@ wavenumbers on the log-wavelength and the uniform grid against 8 (log-wavelength
 ``--full``: the default case (``analysis.method = "pem"``), counts 100, 150, 200, 300,
 400 on the three grids against 800 on the hybrid grid (sixteen PEM runs of the nine-span
 case: days on the project's machine today, docs/random.md).  A count too small for the
-hybrid grid's spacing cap is recorded as not run, with the reason.
+hybrid grid's spacing cap is recorded as not run, with the reason.  With ``--full`` every
+run is also saved in ``runs/`` of the output folder and read back when the study is run
+again with the same case, so a stopped study resumes; the README lists the runs read back
+with the command that made each (their ``history``).
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ DEFAULT = ("hybrid", 200)
 
 
 def main(full: bool = False, outdir=None, overrides=None, counts=None, grids=None, reference=None,
-         tol: float = 0.01) -> xr.Dataset:
+         tol: float = 0.01, saved=None) -> xr.Dataset:
     """PEM for each grid and count against a fine reference; table, figure, dataset.
 
     Parameters
@@ -59,6 +62,9 @@ def main(full: bool = False, outdir=None, overrides=None, counts=None, grids=Non
         ("hybrid", 800)).
     tol : float
         Accuracy asked of σ: max error over the responses [1].
+    saved : path-like, optional
+        Folder of saved runs to write and read back (``_study.run``; default
+        ``<outdir>/runs`` for ``full``, none for the small default).
 
     Returns
     -------
@@ -75,12 +81,21 @@ def main(full: bool = False, outdir=None, overrides=None, counts=None, grids=Non
     base = _study.load(full, SMALL, _study.PAPER_PEM, overrides)
     out = _study.folder("frequency_count", outdir)
     cache = _study.CACHE
+    if saved is None and full:
+        saved = out / "runs"
+    read_back = []
 
     def grid_case(g, n):
         return base.replace({"irregularity.grid": g, "irregularity.n_wavenumbers": int(n),
                              "analysis.method": "pem"})
 
-    ref = _study.run(grid_case(ref_grid, ref_n), cache)
+    def timed(g, n):
+        r = _study.run(grid_case(g, n), cache, saved)
+        if r.read_from is not None:
+            read_back.append(f"{g}, {n}: {r.result.attrs.get('history', 'no history')}")
+        return r
+
+    ref = timed(ref_grid, ref_n)
     names = _study.random_responses(ref.result)
     err = np.full((len(names), len(grids), len(counts)), np.nan)
     wall = np.full((len(grids), len(counts)), np.nan)
@@ -95,7 +110,7 @@ def main(full: bool = False, outdir=None, overrides=None, counts=None, grids=Non
             except CaseError as exc:
                 refused.append(f"{g}, {n}: {' '.join(str(exc).split())}")
                 continue
-            r = _study.run(c, cache)
+            r = timed(g, n)
             warns |= set(r.warnings)
             wall[j, k] = r.wall_time
             for i, name in enumerate(names):
@@ -126,7 +141,8 @@ def main(full: bool = False, outdir=None, overrides=None, counts=None, grids=Non
         "tolerance": tol, "default_error": default_err,
         "recommended": (f"{best[1]}, {best[0]} wavenumbers" if best else
                         "none of the grids run reaches the tolerance"),
-        "not_run": "; ".join(refused) or "none"})
+        "not_run": "; ".join(refused) or "none",
+        "read_back": "; ".join(read_back) or "none"})
     files = [_study.write_dataset(ds, out / "frequency_count.nc", base)]
     if _study.plots_module() is not None:
         files.append(_figure(out, ds, tol, full))
@@ -172,7 +188,9 @@ def _readme(out, ds, full, warns):
                f"**{a['recommended']}**. The default (hybrid, 200): "
                + (f"worst error {a['default_error']:.3g}." if np.isfinite(a['default_error'])
                   else "not in this sweep.")
-               + f" Not run: {a['not_run']}.")
+               + f" Not run: {a['not_run']}."
+               + (f" Read back from saved runs (their wall time is the one they were made "
+                  f"with): {a['read_back']}." if a["read_back"] != "none" else ""))
     sections = [("Result", summary)] + sections + [
         ("Figure", "![error against count](error_against_count.png)"),
         ("The paper", "The paper's authors chose their frequency count by a convergence "

@@ -164,3 +164,28 @@ def test_scaled_suspension_copies_the_car():
         assert a.k_pz == 0.5 * b.k_pz and a.k_sy == 0.5 * b.k_sy and a.c_pz == b.c_pz
     stiff = parameters.scaled(case, "bearing stiffness", 1.5)
     assert stiff.bridge.bearing_stiffness_z == 1.5 * case.bridge.bearing_stiffness_z
+
+
+def test_a_saved_run_is_read_back_for_the_same_case_only(tmp_path, monkeypatch):
+    import _study
+
+    case = modaltsb.load_case(overrides={**_study.SMALL, "track.kind": "rigid",
+                                         "analysis.duration": 0.02})
+    first = _study.run(case, saved=tmp_path)
+    assert first.read_from is None and len(list(tmp_path.glob("*.nc"))) == 1
+    calls = []
+    monkeypatch.setattr(modaltsb, "run", lambda *a, **k: calls.append(a) or first.result)
+    again = _study.run(case, saved=tmp_path)
+    assert not calls and again.read_from is not None
+    assert again.wall_time == first.wall_time and again.warnings == first.warnings
+    np.testing.assert_array_equal(again.result.carbody_acc_z.values,
+                                  first.result.carbody_acc_z.values)
+    # another case (another digest), and a file whose case text was edited: both run
+    other = case.replace({"analysis.speed_kmh": 190.0})
+    assert _study.run(other, saved=tmp_path).read_from is None and len(calls) == 1
+    path = again.read_from
+    ds = modaltsb.open_result(path)
+    ds.attrs["case"] = ds.attrs["case"].replace("200", "210")
+    from modaltsb.results import write_netcdf
+    write_netcdf(ds, path, overwrite=True)
+    assert _study.run(case, saved=tmp_path).read_from is None and len(calls) == 2

@@ -60,8 +60,8 @@ COST = {
                             "per column and step (0.063 ms at 128 inputs); together 0.31 ms, "
                             "from PEM's 0.28-0.30 s per step for 1 601 columns on 2 workers"),
     "column_fe_whole": (2.2, "1", "solves and products per column on the whole structure "
-                        "(Monte Carlo samples) over the mirror halves': Monte Carlo N = 200, "
-                        "76 ms per step on 2 workers"),
+                        "over a mirror half's (Monte Carlo with a measured profile): Monte "
+                        "Carlo N = 200 on the whole structure, 76 ms per step on 2 workers"),
     "column_modal": (0.44e-3, "s", "system-mode stepper per column and step at 4 887 modes "
                      "and 128 inputs (PEM, one worker: 0.70 s per step for 1 601 columns)"),
     "mc_harmonic": (0.49e-9, "s", "Monte Carlo sample synthesis per input, harmonic and step "
@@ -668,14 +668,19 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
             per_col = (_c("column_modal") * (n_modes / _c("ref_modes"))
                        * (max(n_r, 1) / _c("ref_inputs")))
         else:
-            whole = method == "monte_carlo"      # PEM's pseudo columns: mirror halves
+            # a real column on its mirror half, in the window; a Monte Carlo sample is a
+            # column on each half (its symmetric and antisymmetric components, stepped in
+            # turn), or with a profile one column on the whole structure
+            whole = method == "monte_carlo" and bool(case.irregularity.profile)
             per_col = (_c("column_fe_per_dof") * (n_coord if n_coord is not None else n_dofs)
                        * (_c("column_fe_whole") if whole else window)
                        + _c("column_fe_per_input") * n_r)
+        halves = 1
         if method == "monte_carlo":
-            per_col += (_c("mc_harmonic") * n_r * case.irregularity.n_wavenumbers
-                        * len(case.irregularity.components))
-        tp["time steps"] = n_steps * (n_blocks * base_step + n_col * per_col) / speedup
+            halves = 1 if modal or case.irregularity.profile else 2
+            per_col = (halves * per_col + _c("mc_harmonic") * n_r
+                       * case.irregularity.n_wavenumbers * len(case.irregularity.components))
+        tp["time steps"] = n_steps * (n_blocks * halves * base_step + n_col * per_col) / speedup
         if method == "pem":
             tp["expected maxima"] = (_c("peak_level") * 241
                                      * _response_elements(case, n_vehicles, n_wheelsets) * n_t)

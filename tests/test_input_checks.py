@@ -428,7 +428,7 @@ def _warnings_of(case) -> list:
     return [x for x in w if issubclass(x.category, CaseWarning)]
 
 
-def test_keys_the_method_ignores_warn():
+def test_keys_the_method_ignores_warn(tmp_path):
     pem = {**OVERRIDES, "analysis.method": "pem"}
     w = _warnings_of(load_case(overrides={**pem, "analysis.n_samples": 5}))
     assert [x.category for x in w] == [IgnoredKeyWarning]
@@ -442,9 +442,16 @@ def test_keys_the_method_ignores_warn():
     assert set(ignored_keys(mc)) == {"output.psd", "analysis.rho_inf"}
     assert ignored_keys(mc.replace({"analysis.integrator": "generalized_alpha"})) == {
         "output.psd": "analysis.method = 'monte_carlo'"}
-    # the active window is read by Newmark runs on the unreduced model, not Monte Carlo
-    assert ignored_keys(mc.replace({"analysis.window_m": 80.0}))["analysis.window_m"] == (
-        "analysis.method = 'monte_carlo' (its samples run on the whole structure)")
+    # the active window is read by Newmark runs on the unreduced model's halves: Monte
+    # Carlo too, unless a measured profile keeps its samples on the whole structure
+    assert "analysis.window_m" not in ignored_keys(mc.replace({"analysis.window_m": 80.0}))
+    profile = tmp_path / "p.csv"
+    x = np.linspace(-20.0, 600.0, 2481)
+    np.savetxt(profile, np.c_[x, 1e-3 * np.sin(x), 0 * x, 0 * x, 0 * x], delimiter=",",
+               header="x,vertical,alignment,cross_level,gauge", comments="")
+    measured = mc.replace({"analysis.window_m": 80.0, "irregularity.profile": str(profile)})
+    assert ignored_keys(measured)["analysis.window_m"].startswith(
+        "analysis.method = 'monte_carlo' with irregularity.profile")
     assert "analysis.window_m" in ignored_keys(load_case(overrides={
         **OVERRIDES, "analysis.window_m": 0.0, "reduction.method": "craig_bampton"}))
     assert "analysis.window_m" not in ignored_keys(load_case(overrides={

@@ -153,6 +153,38 @@ def test_the_split_pem_equals_the_whole_one(monkeypatch):
         assert np.abs(split.mean[name] - ref).max() <= 1e-10 * np.abs(ref).max(), name
 
 
+def test_the_split_monte_carlo_equals_the_whole_one(monkeypatch):
+    """Monte Carlo, four components, 6 samples in blocks of 4 columns: each sample's
+    symmetric part (vertical, gauge, with the mean) and antisymmetric part (alignment, cross
+    level) run in lockstep on the two halves, and Σ f, Σ f², every sample's max |y| and the
+    mean of each standard response (the ratios Q/P and ΔP/P per sample included) equal
+    the samples run on the whole structure.  The lateral means are 0 by symmetry
+    (round-off in both runs) and are left out."""
+    import modaltsb.solvers.montecarlo as mc
+
+    case = load_case(overrides={**PEM, "analysis.method": "monte_carlo",
+                                "analysis.n_samples": 6, "analysis.workers": 1})
+    rsr = random_setup(case)
+    assert mc._split(rsr) == ([0, 3], [1, 2])          # COMPONENTS: z_v, y_a, Δh, y_g
+    together = []
+    real = mc.integrate_together
+    monkeypatch.setattr(mc, "integrate_together",
+                        lambda parts, *a, **k: together.append(len(parts)) or
+                        real(parts, *a, **k))
+    split = mc.sample_moments(rsr, 6, block_columns=4)
+    assert together == [2, 2]                           # two blocks, each on both halves
+    whole = mc.sample_moments(rsr, 6, block_columns=4, split=False)
+    assert together == [2, 2]
+    assert set(split.s1) == set(whole.s1) >= {"derailment_coefficient", "offload_factor"}
+    for kind in ("s1", "s2", "sample_max"):
+        for name, ref in getattr(whole, kind).items():
+            got = getattr(split, kind)[name]
+            assert np.abs(got - ref).max() <= 1e-10 * np.abs(ref).max(), (kind, name)
+    for name, ref in whole.mean.items():
+        if name not in ("girder_disp_y", "girder_acc_y", "carbody_acc_y"):
+            assert np.abs(split.mean[name] - ref).max() <= 1e-10 * np.abs(ref).max(), name
+
+
 def test_an_unsymmetric_model_gets_no_mirror():
     """One rail DOF stiffer, one car with an unsymmetric roll–bounce term, or inputs not
     in left/right pairs: model_mirror refuses, and the run is solved whole."""

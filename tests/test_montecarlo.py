@@ -14,7 +14,6 @@ from modaltsb.errors import CaseError, SolverError
 from modaltsb.interaction.irregularity import sample_profiles
 from modaltsb.run import run
 from modaltsb.solvers import montecarlo
-from modaltsb.solvers.deterministic import standard_outputs
 from modaltsb.solvers.montecarlo import sample_moments
 from modaltsb.solvers.pem import run_pem
 from modaltsb.solvers.random_common import random_setup
@@ -186,31 +185,30 @@ def record_family_statistics(monkeypatch, weights: dict) -> dict:
     """Make run() of a Monte Carlo case also return, per family, every sample's
     X_j = Σ_e w_e Σ_{t > T_ACTIVE} f_je(t)², f_j = y_j − mean (and the run's Σ_j f²).
 
-    X_j is carried as an extra output whose mean column is 0 and whose sample columns are
-    the running sum, so the package's own per-sample max over time (merged across blocks
-    and worker processes by sample index) is X_j; the extra names are removed before the
-    statistics are formed, so run() returns exactly what it returns without this."""
+    X_j is carried as an extra response, added to each block's whole responses at every
+    record (after the mirror halves are summed), whose mean column is 0 and whose sample
+    columns are the running sum, so the package's own per-sample max over time (merged
+    across blocks and worker processes by sample index) is X_j; the extra names are
+    removed before the statistics are formed, so run() returns exactly what it returns
+    without this."""
     original = montecarlo.sample_moments
+    real_add = montecarlo._BlockRecorder.add
     got: dict = {}
 
+    def add(self, t, out):
+        running = self.__dict__.setdefault("_running", {})     # one per block
+        for name in COMPARED:
+            f = out[name][..., 1:]
+            f = f.reshape(-1, f.shape[-1])
+            X = running.get(name, np.zeros(f.shape[-1]))
+            if t > T_ACTIVE:
+                X = X + weights[name] @ np.square(f)
+            running[name] = X
+            out[f"_X_{name}"] = np.concatenate([[0.0], X])
+        real_add(self, t, out)
+
     def sample_moments(rsr, n_samples, errors="raise", **kw):
-        running: dict = {}
-
-        def outputs(run_, rec):
-            out = standard_outputs(run_, rec)
-            if rec.t == 0.0:                                  # a block starts
-                running.clear()
-            for name in COMPARED:
-                f = out[name][..., 1:]
-                f = f.reshape(-1, f.shape[-1])
-                X = running.get(name, np.zeros(f.shape[-1]))
-                if rec.t > T_ACTIVE:
-                    X = X + weights[name] @ np.square(f)
-                running[name] = X
-                out[f"_X_{name}"] = np.concatenate([[0.0], X])
-            return out
-
-        sm = original(rsr, n_samples, errors, outputs=outputs, **kw)
+        sm = original(rsr, n_samples, errors, **kw)
         for name in COMPARED:
             got[name] = sm.sample_max.pop(f"_X_{name}")
             for d in (sm.mean, sm.s1, sm.s2):
@@ -218,6 +216,7 @@ def record_family_statistics(monkeypatch, weights: dict) -> dict:
         got["moments"] = sm
         return sm
 
+    monkeypatch.setattr(montecarlo._BlockRecorder, "add", add)
     monkeypatch.setattr(montecarlo, "sample_moments", sample_moments)
     return got
 

@@ -135,6 +135,32 @@ def test_the_windowed_pem_equals_the_whole_structure(monkeypatch):
     assert any(np.abs(windowed.var[n] - v).max() > 0 for n, v in whole.var.items())
 
 
+def test_the_windowed_monte_carlo_equals_the_whole_structure(monkeypatch):
+    """Monte Carlo, four components, 8 samples split onto the halves, the default reach:
+    Σ f, Σ f², each sample's max |y| and the mean of every standard response with the
+    window equal the whole structure's, each to its bound of its max (measured: Σ f²
+    3.6e-5, Σ f 2.4e-5 and max |y| 2.4e-5, all girder_acc_y; mean 4.9e-6,
+    wheel_force_y).  The lateral girder and car-body means are 0 by symmetry and are left
+    out."""
+    from modaltsb.solvers.montecarlo import sample_moments
+
+    mc = {**PEM, "analysis.method": "monte_carlo", "analysis.n_samples": 8}
+    seen = _ranges(monkeypatch)
+    whole = sample_moments(random_setup(load_case(overrides=mc)), 8)
+    assert not seen
+    windowed = sample_moments(random_setup(load_case(overrides={**mc,
+                                                                "analysis.window_m": REACH})), 8)
+    assert seen and all(hi - lo < n for lo, hi, n in seen)
+    zero = ("girder_disp_y", "girder_acc_y", "carbody_acc_y")
+    for kind, bound in (("s1", 1e-4), ("s2", 1e-4), ("sample_max", 1e-4), ("mean", 1e-5)):
+        for name, want in getattr(whole, kind).items():
+            if kind == "mean" and name in zero:
+                continue
+            got = getattr(windowed, kind)[name]
+            assert np.abs(got - want).max() <= bound * np.abs(want).max(), (kind, name)
+    assert any(np.abs(windowed.s2[n] - v).max() > 0 for n, v in whole.s2.items())
+
+
 def test_a_moving_coordinate_behind_the_train_stays_in_the_window():
     """The back edge stops at the first coordinate behind the train that still moves (the
     start of its position), and a row outside the window is refused by name."""

@@ -68,7 +68,7 @@ from modaltsb.solvers.system import (
 from modaltsb.solvers.window import ActiveWindow, embed
 from modaltsb.threads import blas_threads
 
-__all__ = ["CoupledModel", "Excitation", "integrate", "StepRecord"]
+__all__ = ["CoupledModel", "Excitation", "integrate", "integrate_together", "StepRecord"]
 
 
 def _rho_inputs(model, rows, u_s, v_s, a_s, r_irr, rd_irr, rdd_irr):
@@ -198,15 +198,67 @@ def integrate(model: CoupledModel, excitation: Excitation, dt: float, n_steps: i
         If the state becomes non-finite (the message gives the step and time) or a matrix
         is singular.
     """
-    with blas_threads():             # many small products per step: one BLAS thread
-        _integrate(model, excitation, dt, n_steps, scheme, record, record_every, progress)
-
-
-def _integrate(model, excitation, dt, n_steps, scheme, record, record_every, progress):
     from modaltsb.solvers.modal import integrate_modal, is_diagonal_modal
-    if is_diagonal_modal(model):     # diagonal modal structure: the BLAS-3 fast path
-        return integrate_modal(model, excitation, dt, n_steps, scheme, record, record_every,
-                               progress)
+    with blas_threads():             # many small products per step: one BLAS thread
+        if is_diagonal_modal(model):     # diagonal modal structure: the BLAS-3 fast path
+            integrate_modal(model, excitation, dt, n_steps, scheme, record, record_every,
+                            progress)
+            return
+        for _ in _steps(model, excitation, dt, n_steps, scheme, record, record_every,
+                        progress):
+            pass
+
+
+def integrate_together(parts, dt: float, n_steps: int, scheme: Scheme,
+                       record_every: int = 1,
+                       progress: Callable[[int, int], None] | None = None) -> None:
+    """Integrate several coupled systems in lockstep, one step of each in turn.
+
+    At t = 0 and every ``record_every`` steps the parts' records are called in the order
+    of ``parts``, all for the same instant, before any part takes its next step: the last
+    part's record can combine what the others kept (Monte Carlo integrates a sample's
+    symmetric and antisymmetric halves this way, :mod:`modaltsb.solvers.montecarlo`).
+
+    Parameters
+    ----------
+    parts : sequence of (CoupledModel, Excitation, callable)
+        Each system, its columns and its record callback (as :func:`integrate`).
+    dt : float
+        Time step [s].
+    n_steps : int
+        Number of steps.
+    scheme : Scheme
+        Integration scheme (Newmark or generalized-α).
+    record_every : int
+        Keep every n-th step.
+    progress : callable, optional
+        Called as ``progress(step, n_steps)`` after every step of the last part.
+
+    Raises
+    ------
+    ValueError
+        If a part's structure is diagonal modal (its fast path records a whole run at
+        once, so it cannot step in turn with others).
+    SolverError
+        As :func:`integrate`, from the part that fails.
+    """
+    from modaltsb.solvers.modal import is_diagonal_modal
+    parts = list(parts)
+    if any(is_diagonal_modal(m) for m, _, _ in parts):
+        raise ValueError("integrate_together: a diagonal modal structure cannot be stepped "
+                         "in turn with others; integrate it alone")
+    last = len(parts) - 1
+    with blas_threads():
+        runs = [_steps(m, e, dt, n_steps, scheme, rec, record_every,
+                       progress if i == last else None)
+                for i, (m, e, rec) in enumerate(parts)]
+        for _ in zip(*runs):
+            pass
+
+
+def _steps(model, excitation, dt, n_steps, scheme, record, record_every, progress):
+    """The time loop of the sparse stepper, as a generator: it yields after each record
+    (t = 0, then every ``record_every`` steps)."""
     am, af, beta, gamma_n = scheme.alpha_m, scheme.alpha_f, scheme.beta, scheme.gamma
     cm = 1.0 - am
     cc = (1.0 - af) * gamma_n * dt
@@ -256,6 +308,7 @@ def _integrate(model, excitation, dt, n_steps, scheme, record, record_every, pro
         u_s, v_s, a_s = (embed(np.asarray(w, dtype), lo, n_s) for w in (u_s, v_s, a_s))
     ops = small_ops(model, cm, cc, ck)
     _emit(model, record, 0.0, rows0, gam, irr0, u_s, v_s, a_s, u_v, v_v, a_v)
+    yield
     # cached compliance columns for the physical rail DOFs (sparse structures); a modal
     # structure solves S_s⁻¹ Bᵀ directly (diagonal or small dense blocks)
     comp = (Compliance(S_lu if win is None else win.solver, model.reader, n_s)
@@ -307,6 +360,7 @@ def _integrate(model, excitation, dt, n_steps, scheme, record, record_every, pro
             rows_n = rows if af == 0 else next(stream_n)
             irr_n = irr if af == 0 else irregularity(model, excitation, t1)
             _emit(model, record, t1, rows_n, gam, irr_n, u_s, v_s, a_s, u_v, v_v, a_v)
+            yield
 
 
 def _emit(model, record, t, rows, gam, irr, u_s, v_s, a_s, u_v, v_v, a_v):

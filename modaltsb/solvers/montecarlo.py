@@ -12,6 +12,12 @@ fluctuations f_j = y_j − mean and each sample's running maximum of |y_j|, neve
 at all steps.  ``derailment_coefficient`` is formed per sample as Q_j/P_j (not linearised),
 ``offload_factor`` as (P̄ − P_j)/P̄.
 
+On a mirror-symmetric model each block runs as two half runs stepped in turn
+(:func:`~modaltsb.solvers.coupled.integrate_together`): the mean and the samples'
+symmetric components (vertical, gauge) on the symmetric half, their antisymmetric ones
+(alignment, cross level) on the other, added at every record into each sample's whole
+response (docs/solver.md, "Monte Carlo on the mirror halves").
+
 With ``analysis.errors = "ignore"`` a block that fails (SolverError) is split until the
 failing samples are isolated; they are recorded in ``failed`` and left out of the
 statistics.  See ``docs/random.md``.
@@ -29,8 +35,8 @@ from modaltsb.case import Case
 from modaltsb.errors import CaseError, SolverError
 from modaltsb.interaction.irregularity import sample_profiles
 from modaltsb.results import global_attrs
-from modaltsb.solvers.coupled import integrate
-from modaltsb.solvers.deterministic import standard_outputs
+from modaltsb.solvers.coupled import integrate, integrate_together
+from modaltsb.solvers.deterministic import on_half, standard_outputs
 from modaltsb.solvers.parallel import check_workers, columns_for_workers, map_blocks
 from modaltsb.solvers.random_common import (
     RandomSetup,
@@ -86,32 +92,35 @@ class SampleMoments:
         return int(np.sum(~self.failed))
 
 
-def _sample_irregularity(rsr: RandomSetup, samples, with_mean: bool):
+def _sample_irregularity(rsr: RandomSetup, samples, with_mean: bool, components=None):
     """Irregularity callable of one block: x (n_r,) → (r, r′, r″), each (n_r, n_col);
     columns [mean], then the samples in the order given.
 
     The phases are those of :func:`~modaltsb.interaction.irregularity.sample_profiles`;
     with a_jck = A_ck e^{iφ_jck}, d^m r_jc/dx^m = Re Σ_k a_jck (iΩ_k)^m e^{iΩ_k x}, evaluated
-    as real products with the coefficients formed once per block."""
+    as real products with the coefficients formed once per block.  ``components`` (indices
+    in the case's order) keeps only those components of each sample, with the same phases:
+    the parts of a sample over a partition of its components add up to the sample."""
     run = rsr.run
     mod = run.modulation
     n_r = run.model.n_r
     mean_fn = rsr.mean_irregularity
     N = len(samples)
-    if N:
+    keep = list(range(len(rsr.components)) if components is None else components)
+    if N and keep:
         prof = sample_profiles(rsr.spectra, rsr.Omega, rsr.dOmega, None,
                                run.case.analysis.seed, sample_indices=list(samples))
-        order = [prof.components.index(c) for c in rsr.components]   # case order
+        order = [prof.components.index(rsr.components[c]) for c in keep]   # case order
         a = (prof.amplitude[None] * np.exp(1j * prof.phase))[:, order]   # (N, C, K)
         C = a.shape[1]
         Om = rsr.Omega
         cr = a.real.reshape(N * C, -1)
         ci = a.imag.reshape(N * C, -1)
         coef = (cr, ci, cr * Om, ci * Om, cr * Om**2, ci * Om**2)
-        T = rsr.T                                                         # (n_r, C)
+        T = rsr.T[:, keep]                                                # (n_r, C)
 
     def irregularity(x):
-        if N:
+        if N and keep:
             arg = np.multiply.outer(Om, x)                                 # (K, n_r)
             cs, sn = np.cos(arg), np.sin(arg)
             c0 = coef[0] @ cs - coef[1] @ sn
@@ -123,7 +132,7 @@ def _sample_irregularity(rsr: RandomSetup, samples, with_mean: bool):
             g, g1, g2 = (f(x)[:, None] for f in (mod.g, mod.dg_dx, mod.d2g_dx2))
             out = [g * c0, g1 * c0 + g * c1, g2 * c0 + 2 * g1 * c1 + g * c2]
         else:
-            out = [np.zeros((n_r, 0))] * 3
+            out = [np.zeros((n_r, N))] * 3
         if with_mean:
             m = mean_fn(x) if mean_fn is not None else (np.zeros((n_r, 1)),) * 3
             out = [np.hstack([mi, oi]) for mi, oi in zip(m, out)]
@@ -155,6 +164,47 @@ class _Sums:
             self.smax[name][..., list(samples)] = other.smax[name]
 
 
+class _HalfRecords:
+    """The record callbacks of a block split by parity (:func:`_split`): the symmetric
+    half's record keeps its responses (the mean, then each sample's symmetric part), the
+    antisymmetric half's adds its own to the samples' columns and hands the sum, each
+    sample's whole response, to the block's recorder."""
+
+    def __init__(self, recorder: "_BlockRecorder", rs_sym, rs_anti, outputs: Callable):
+        self.recorder, self.outputs = recorder, outputs
+        self.rs_sym, self.rs_anti = rs_sym, rs_anti
+        self.kept: dict | None = None
+        self.t = 0.0
+
+    def sym(self, rec: StepRecord) -> None:
+        self.kept = self.outputs(self.rs_sym, rec)
+        self.t = rec.t
+
+    def anti(self, rec: StepRecord) -> None:
+        kept, self.kept = self.kept, None
+        if kept is None or rec.t != self.t:
+            raise RuntimeError("Monte Carlo halves out of step")     # integrate_together
+        for name, val in self.outputs(self.rs_anti, rec).items():
+            kept[name][..., 1:] += val
+        self.recorder.add(rec.t, kept)
+
+
+def _split(rsr: RandomSetup):
+    """(symmetric, antisymmetric) component indices of the case when a sample splits into
+    halves of the structure: a mirror model, a non-modal structure, no measured profile
+    (the mean is the train's weight, symmetric) and every component of one parity; else
+    None (the samples run on the whole structure)."""
+    from modaltsb.solvers.modal import is_diagonal_modal
+
+    model = rsr.run.model
+    if model.mirror is None or is_diagonal_modal(model) or rsr.mean_irregularity is not None:
+        return None
+    par = [model.mirror.parity(rsr.T[:, c]) for c in range(len(rsr.components))]
+    if 0 in par:
+        return None
+    return ([c for c, p in enumerate(par) if p == 1], [c for c, p in enumerate(par) if p == -1])
+
+
 class _BlockRecorder:
     """Record callback of one block (column 0 the mean, then the samples): the mean,
     Σ f, Σ f² and the running max of |mean + f|."""
@@ -177,11 +227,15 @@ class _BlockRecorder:
         np.maximum(s.smax[name], np.abs(y), out=s.smax[name])
 
     def __call__(self, rec: StepRecord) -> None:
+        self.add(rec.t, self.outputs(self.rsr.run, rec))
+
+    def add(self, t: float, out: dict) -> None:
+        """Add the responses ``out`` (name → (dims…, 1 + N): the mean, then the samples'
+        fluctuations) of the instant t."""
         n = self.n
         self.n += 1
         s = self.sums
-        out = self.outputs(self.rsr.run, rec)
-        s.t[n] = rec.t
+        s.t[n] = t
         for name, val in out.items():
             s.mean.setdefault(name, np.zeros(val.shape[:-1] + (s.n_t,)))[..., n] = \
                 val[..., 0]
@@ -207,7 +261,8 @@ class _BlockRecorder:
 def sample_moments(rsr: RandomSetup, n_samples: int, errors: str = "raise",
                    outputs: Callable = standard_outputs,
                    block_columns: int | None = None,
-                   progress: Callable[[int, int], None] | None = None) -> SampleMoments:
+                   progress: Callable[[int, int], None] | None = None,
+                   split: bool = True) -> SampleMoments:
     """Integrate the mean and ``n_samples`` sample columns and reduce them on the fly.
 
     Parameters
@@ -219,14 +274,20 @@ def sample_moments(rsr: RandomSetup, n_samples: int, errors: str = "raise",
     errors : {"raise", "ignore"}
         What a failing sample does: abort, or be recorded and left out.
     outputs : callable
-        ``outputs(run, rec) -> {name: array (dims…, n_col)}`` (default the standard
-        responses).
+        ``outputs(run, rec) -> {name: array (dims…, n_col)}``, linear in the columns
+        (default the standard responses): with the mirror split, the responses of a
+        sample's two halves are added.
     block_columns : int, optional
         Columns per integration (default from the memory budget).
 
     progress : callable, optional
         ``progress(step, total)`` after every step of every block (total = blocks × steps;
         blocks repeated after a failure report nothing).
+    split : bool
+        On a mirror-symmetric model, integrate each sample's symmetric components on the
+        symmetric half of the structure and its antisymmetric ones on the other half, in
+        lockstep, and add them per record (the default); False runs every sample on the
+        whole structure (the same sums to round-off: the system is linear).
 
     Returns
     -------
@@ -247,16 +308,34 @@ def sample_moments(rsr: RandomSetup, n_samples: int, errors: str = "raise",
     idx = list(range(n_samples))
     blocks = [idx[s:s + B] for s in range(0, n_samples, B)] or [[]]
 
+    parts = _split(rsr) if split else None
+
+    def integrate_block(samples: list, rec: "_BlockRecorder", prog) -> None:
+        N = len(samples)
+        gamma = np.zeros(N + 1)
+        gamma[0] = 1.0
+        if parts is None:
+            integrate(run.model, Excitation(gamma, _sample_irregularity(rsr, samples, True)),
+                      run.dt, run.n_steps, run.scheme, rec, progress=prog)
+            return
+        # each sample as its symmetric part (with the mean) on one half of the structure
+        # and its antisymmetric part on the other, stepped in turn and added per record
+        sym, anti = parts
+        e_sym = Excitation(gamma, _sample_irregularity(rsr, samples, True, sym), 1)
+        e_anti = Excitation(np.zeros(N), _sample_irregularity(rsr, samples, False, anti), -1)
+        rs_sym, rs_anti = on_half(run, e_sym), on_half(run, e_anti)
+        halves = _HalfRecords(rec, rs_sym, rs_anti, outputs)
+        integrate_together([(rs_sym.model, e_sym, halves.sym),
+                            (rs_anti.model, e_anti, halves.anti)],
+                           run.dt, run.n_steps, run.scheme, progress=prog)
+
     def run_block(samples: list, first: bool, prog=None):
         """([(sums, samples, first)], {sample: message}) of one block; a failing block is
         split in halves until the failing samples are isolated (``errors = "ignore"``)."""
         local = _Sums(n_t)
-        gamma = np.zeros(len(samples) + 1)
-        gamma[0] = 1.0
         rec = _BlockRecorder(rsr, local, len(samples), outputs)
         try:
-            integrate(run.model, Excitation(gamma, _sample_irregularity(rsr, samples, True)),
-                      run.dt, run.n_steps, run.scheme, rec, progress=prog)
+            integrate_block(samples, rec, prog)
         except SolverError as exc:
             if not samples:
                 raise SolverError(f"the mean column (train weight) failed: {exc}") from None

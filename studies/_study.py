@@ -61,6 +61,11 @@ SMALL_NOTE = ("**Small-default output**: made by `main()` with the study's small
               "answers nothing about the paper's bridge. `--full` runs the real case.")
 
 
+#: The saved full runs of every study (``run(saved=SAVED)``), one netCDF file per case: a
+#: study reads back a run that it or another study made with the same case (the default
+#: PEM of ``frequency_count`` is the PEM of ``pem_vs_monte_carlo``).  Not committed.
+SAVED = RESULTS / "runs"
+
 #: Reduced components and structures shared by the studies run in one process (the tests
 #: run them all in one): ``modaltsb.run``'s cache.
 CACHE: dict = {}

@@ -16,8 +16,8 @@ wavenumbers on the log-wavelength and the uniform grid against 8 (log-wavelength
 400 on the three grids against 800 on the hybrid grid (sixteen PEM runs of the nine-span
 case: days on the project's machine today, docs/random.md).  A count too small for the
 hybrid grid's spacing cap is recorded as not run, with the reason.  With ``--full`` every
-run is also saved in ``runs/`` of the output folder and read back when the study is run
-again with the same case, so a stopped study resumes; the README lists the runs read back
+run is also saved in ``docs/results/runs/`` (``_study.SAVED``) and read back when a study
+runs the same case again, so a stopped study resumes; the README lists the runs read back
 with the command that made each (their ``history``).
 """
 
@@ -64,7 +64,7 @@ def main(full: bool = False, outdir=None, overrides=None, counts=None, grids=Non
         Accuracy asked of σ: max error over the responses [1].
     saved : path-like, optional
         Folder of saved runs to write and read back (``_study.run``; default
-        ``<outdir>/runs`` for ``full``, none for the small default).
+        ``_study.SAVED`` for ``full``, none for the small default).
 
     Returns
     -------
@@ -82,7 +82,7 @@ def main(full: bool = False, outdir=None, overrides=None, counts=None, grids=Non
     out = _study.folder("frequency_count", outdir)
     cache = _study.CACHE
     if saved is None and full:
-        saved = out / "runs"
+        saved = _study.SAVED
     read_back = []
 
     def grid_case(g, n):

@@ -14,7 +14,9 @@ otherwise extrapolated along c/√(2N) from the measured N; the cost ratio at th
 Small default: rigid track (the vehicle alone), one trailer at 200 km/h, the vertical
 profile on 8 wavenumbers, 0.1 s, N = 8 and 32.  ``--full``: the default case (nine spans,
 eight cars, four components, 200 wavenumbers) with ``analysis.method = "pem"``; hours on
-the project's machine today (docs/random.md), minutes after the performance work.
+the project's machine today (docs/random.md).  With ``--full`` every run is saved in
+``docs/results/runs/`` and read back when a study runs the same case again (the README
+lists those runs with their ``history``).
 """
 
 from __future__ import annotations
@@ -122,7 +124,7 @@ def wall_time_at(n: np.ndarray, walls: np.ndarray, n_target: float) -> tuple:
 
 
 def main(full: bool = False, outdir=None, overrides=None, n_samples=None, tol: float = 0.02,
-         threshold: float = 0.1, figures: int | None = None) -> xr.Dataset:
+         threshold: float = 0.1, figures: int | None = None, saved=None) -> xr.Dataset:
     """Run PEM and Monte Carlo with each N; write the table, figures and dataset.
 
     Parameters
@@ -142,6 +144,9 @@ def main(full: bool = False, outdir=None, overrides=None, n_samples=None, tol: f
     figures : int, optional
         σ(t) figures drawn, the responses with the largest error first (default 1; full
         4).
+    saved : path-like, optional
+        Folder of saved runs to write and read back (``_study.run``; default
+        ``_study.SAVED`` for ``full``, none for the small default).
 
     Returns
     -------
@@ -154,9 +159,15 @@ def main(full: bool = False, outdir=None, overrides=None, n_samples=None, tol: f
     base = _study.load(full, SMALL, _study.PAPER_PEM, overrides)
     out = _study.folder("pem_vs_monte_carlo", outdir)
     cache = _study.CACHE
-    pem = _study.run(base.replace({"analysis.method": "pem"}), cache)
+    if saved is None and full:
+        saved = _study.SAVED
+    pem = _study.run(base.replace({"analysis.method": "pem"}), cache, saved)
     mcs = [_study.run(base.replace({"analysis.method": "monte_carlo",
-                                    "analysis.n_samples": int(n)}), cache) for n in ns]
+                                    "analysis.n_samples": int(n)}), cache, saved) for n in ns]
+    read_back = [f"{what}: {r.result.attrs.get('history', 'no history')}"
+                 for what, r in [("PEM", pem)] + [(f"Monte Carlo, N = {n}", m)
+                                                  for n, m in zip(ns, mcs)]
+                 if r.read_from is not None]
     names = _study.random_responses(pem.result, exclude=NOT_COMPARABLE)
     err = np.full((len(names), len(ns)), np.nan)
     rmax, rmed = err.copy(), err.copy()
@@ -191,6 +202,7 @@ def main(full: bool = False, outdir=None, overrides=None, n_samples=None, tol: f
         "scatter_constant": c, "fitted_slope": slope,
         "wall_time_at_n_needed": t_need, "cost_model": cost_model,
         "cost_ratio": t_need / pem.wall_time,
+        "read_back": "; ".join(read_back) or "none",
         "compared": "responses whose sigma rises above the round-off floor; "
                     "derailment_coefficient not compared: PEM's sigma is linearised about the "
                    "static wheel load, Monte Carlo's is that of Q_j/P_j per sample"})
@@ -278,7 +290,9 @@ def _readme(out, ds, full, pem, mcs):
          "|σ_MC/σ_PEM − 1|, beside the sampling scatter 1/√(2N) of a sample σ "
          "(1/√(2(N−1)) with the N − 1 estimator). The maximum over a record of many "
          "correlated instants is a few times the pointwise scatter.\n\n" + table),
-        ("Samples needed and cost", verdict + "\n\n" + cost),
+        ("Samples needed and cost", verdict + "\n\n" + cost + (
+            "" if a["read_back"] == "none" else "\n\nRead back from saved runs (their wall "
+            f"time and memory are those they were made with): {a['read_back']}.")),
         ("Figures", "![error against N](error_against_samples.png)\n\n" + "\n".join(
             f"![sigma {r}](sigma_{r}.png)" for r in ds.response.values
             if (out / f"sigma_{r}.png").exists())),

@@ -121,13 +121,15 @@ def _sample_irregularity(rsr: RandomSetup, samples, with_mean: bool, components=
 
     def irregularity(x):
         if N and keep:
-            arg = np.multiply.outer(Om, x)                                 # (K, n_r)
+            # the profiles at the distinct positions only (a wheel's inputs share its x)
+            xu, at = np.unique(x, return_inverse=True)
+            arg = np.multiply.outer(Om, xu)                                # (K, n_x)
             cs, sn = np.cos(arg), np.sin(arg)
             c0 = coef[0] @ cs - coef[1] @ sn
             c1 = -(coef[2] @ sn) - coef[3] @ cs
             c2 = -(coef[4] @ cs) + coef[5] @ sn
             # input i reads its own position: r_i = Σ_c T_ic r_c(x_i)
-            c0, c1, c2 = (np.einsum("ic,jci->ij", T, c.reshape(N, C, n_r))
+            c0, c1, c2 = (np.einsum("ic,jci->ij", T, c.reshape(N, C, len(xu))[:, :, at])
                           for c in (c0, c1, c2))
             g, g1, g2 = (f(x)[:, None] for f in (mod.g, mod.dg_dx, mod.d2g_dx2))
             out = [g * c0, g1 * c0 + g * c1, g2 * c0 + 2 * g1 * c1 + g * c2]

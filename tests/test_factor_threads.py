@@ -213,3 +213,26 @@ def test_newmark_updates_in_one_pass_equal_the_axpy_form():
             assert np.allclose(uu[view], u[view] + 0.3 * v[view] + 0.27 * a[view],
                                rtol=1e-14, atol=1e-14)
             assert np.allclose(vv[view], v[view] + 1.0 * a[view], rtol=1e-14, atol=1e-14)
+
+
+def test_predictors_in_the_sweep_of_the_internal_force_equal_the_two_passes():
+    """predict_internal (each row predicted just before the first row of K or C that reads
+    it) gives the same predictors and −(K u + C v) as predict_in_place followed by
+    internal_force, bit for bit, on a pattern whose rows read rows far ahead and behind;
+    one column takes the fallback."""
+    from modaltsb.solvers.products import internal_force, predict_in_place, predict_internal
+    rng = np.random.default_rng(11)
+    n = 90
+    A = sp.random(n, n, density=0.08, random_state=5, format="csr")
+    K = sp.csr_matrix(A + A.T + sp.eye(n))
+    C = sp.csr_matrix(sp.random(n, n, density=0.05, random_state=6) + sp.eye(n))
+    assert max(K.indices[K.indptr[i]:K.indptr[i + 1]].max() - i for i in range(n)) > n // 2
+    for k in (7, 1):
+        u, v, a = (rng.standard_normal((n, k)) for _ in range(3))
+        u1, v1 = u.copy(), v.copy()
+        predict_in_place(u1, v1, a, 0.3, 0.02, 0.5)
+        ref = internal_force(K, C, 1.0, u1, 1.0, v1)
+        u2, v2 = u.copy(), v.copy()
+        got = predict_internal(K, C, u2, v2, a, 0.3, 0.02, 0.5)
+        assert np.array_equal(u2, u1) and np.array_equal(v2, v1)
+        assert np.array_equal(got, ref)

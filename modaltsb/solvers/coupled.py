@@ -45,7 +45,7 @@ from modaltsb.solvers.compliance import Compliance
 from modaltsb.solvers.factor import factorize
 from modaltsb.solvers.mirror import excitation_parity
 from modaltsb.solvers.newmark import Scheme
-from modaltsb.solvers.products import correct_in_place, internal_force, predict_in_place
+from modaltsb.solvers.products import correct_in_place, internal_force, predict_internal
 from modaltsb.solvers.system import (
     CoupledModel,
     Excitation,
@@ -85,13 +85,20 @@ def _rho_inputs(model, rows, u_s, v_s, a_s, r_irr, rd_irr, rdd_irr):
     return r, r_dot, r_ddot, re_dot
 
 
-def _residual(model, rows, gamma, irr, wu, wv, wa, u_s, v_s, a_s, u_v, v_v, a_v):
+def _residual(model, rows, gamma, irr, wu, wv, wa, u_s, v_s, a_s, u_v, v_v, a_v,
+              predict=None):
     """g = F − (wa M a + wv C v + wu K u) of the coupled system, by blocks.
 
     wu, wv, wa weight the structural/vehicle products; the inputs' kinematics follow the
-    weighted states (the convective terms belong to the operators)."""
+    weighted states (the convective terms belong to the operators).  With ``predict`` =
+    (c_uv, c_ua, c_va) (Newmark in place, wu = wv = 1), u_s and v_s are the last step's
+    states and become the structural predictors first, in the sweep of K u + C v
+    (:func:`~modaltsb.solvers.products.predict_internal`)."""
     r_irr, rd_irr, rdd_irr = irr
     v = model.speed
+    g_s = None
+    if predict is not None:
+        g_s = predict_internal(model.K_s, model.C_s, u_s, v_s, a_s, *predict)
     if rows is not None:
         n_r = model.n_r
         Pu = rows.read(u_s)                                 # B u, B' u, B'' u
@@ -107,7 +114,8 @@ def _residual(model, rows, gamma, irr, wu, wv, wa, u_s, v_s, a_s, u_v, v_v, a_v)
     F_r, g_v = vehicle_terms(model, gamma, ra + rdd_irr, rv + rd_irr, re, ru + r_irr,
                               wa, wv, wu, a_v, v_v, u_v)
     if model.n_s:
-        g_s = internal_force(model.K_s, model.C_s, wu, u_s, wv, v_s)
+        if g_s is None:
+            g_s = internal_force(model.K_s, model.C_s, wu, u_s, wv, v_s)
         rows.spread_add(F_r, g_s)
         if wa:
             g_s -= wa * spmm(model.M_s, a_s)
@@ -330,15 +338,16 @@ def _steps(model, excitation, dt, n_steps, scheme, record, record_every, progres
         rows_w = rows if win is None else rows.window(lo, hi - lo)
         u_w, v_w, a_w = u_s[lo:hi], v_s[lo:hi], a_s[lo:hi]   # the window's rows (views)
         irr = step_irregularity(model, excitation, t1, dt, af)
-        if in_place:                 # u, v become the predictors: no state-sized temporaries
-            predict_in_place(u_w, v_w, a_w, c_uv, c_ua, c_va)
+        pred = None
+        if in_place:                 # u, v become the predictors (in the residual's sweep of
+            pred = (c_uv, c_ua, c_va)    # K u + C v): no state-sized temporaries
             up_s = uw_s = u_w
             vp_s = vw_s = v_w
         else:
             up_s, vp_s, uw_s, vw_s = predict(u_w, v_w, a_w, dt, scheme)
         up_v, vp_v, uw_v, vw_v = predict(u_v, v_v, a_v, dt, scheme)
         g_s, g_v = _residual(model_w, rows_w, gam, irr, 1.0, 1.0, am, uw_s, vw_s, a_w, uw_v,
-                             vw_v, a_v)
+                             vw_v, a_v, pred)
         # in the window the new acceleration overwrites a (the predictors and the residual
         # have read it)
         a1_s, a1_v = _eliminate(model_w, rows_w, comp, S_lu, ops, g_s, g_v,

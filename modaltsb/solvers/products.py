@@ -16,7 +16,7 @@ import scipy.sparse as sp
 
 from modaltsb.solvers.system import spmm
 
-__all__ = ["internal_force", "predict_in_place", "correct_in_place"]
+__all__ = ["internal_force", "predict_in_place", "predict_internal", "correct_in_place"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -40,6 +40,87 @@ def _internal(Kp, Ki, Kx, wu, u, Cp, Ci, Cx, wv, v, out):  # pragma: no cover
                     acc[c] -= a * v[j, c]
         for c in range(k):
             out[i, c] = acc[c]
+
+
+@numba.njit(cache=True, nogil=True)
+def _predict_rows(u, v, a, p, c_uv, c_ua, c_va):  # pragma: no cover
+    """Row p of the Newmark predictors in place (as :func:`_predict`)."""
+    for c in range(u.shape[1]):
+        ai = a[p, c]
+        vi = v[p, c]
+        u[p, c] += c_uv * vi + c_ua * ai
+        v[p, c] = vi + c_va * ai
+
+
+@numba.njit(cache=True, nogil=True)
+def _predict_internal(Kp, Ki, Kx, Cp, Ci, Cx, u, v, a, c_uv, c_ua, c_va,
+                      out):  # pragma: no cover
+    """u, v ← the predictors, out = −(K u + C v) of the predicted states, in one sweep.
+
+    Row p is predicted just before the first row of K or C that reads it, so the rows the
+    product reads are recent in the cache instead of a second pass over the states."""
+    n, k = u.shape
+    acc = np.empty(k)
+    done = 0                          # rows predicted: 0 … done − 1
+    for i in range(n):
+        last = -1
+        for q in range(Kp[i], Kp[i + 1]):
+            last = max(last, Ki[q])
+        for q in range(Cp[i], Cp[i + 1]):
+            last = max(last, Ci[q])
+        while done <= last:
+            _predict_rows(u, v, a, done, c_uv, c_ua, c_va)
+            done += 1
+        for c in range(k):
+            acc[c] = 0.0
+        for q in range(Kp[i], Kp[i + 1]):
+            j = Ki[q]
+            w = Kx[q]
+            for c in range(k):
+                acc[c] -= w * u[j, c]
+        for q in range(Cp[i], Cp[i + 1]):
+            j = Ci[q]
+            w = Cx[q]
+            for c in range(k):
+                acc[c] -= w * v[j, c]
+        for c in range(k):
+            out[i, c] = acc[c]
+    while done < n:
+        _predict_rows(u, v, a, done, c_uv, c_ua, c_va)
+        done += 1
+
+
+def predict_internal(K, C, u: np.ndarray, v: np.ndarray, a: np.ndarray, c_uv: float,
+                     c_ua: float, c_va: float) -> np.ndarray:
+    """The Newmark predictors in place and then −(K u + C v) of the predicted states.
+
+    One compiled sweep for many columns: each row is predicted just before the first row
+    of K or C that reads it, so the product finds it in the cache (about 16 against 20 ms
+    for the symmetric half of the default model with 401 columns; docs/performance.md).
+    The numbers equal :func:`predict_in_place` followed by :func:`internal_force`.
+
+    Parameters
+    ----------
+    K, C : sparse or dense matrix (n, n)
+        Stiffness and damping.
+    u, v, a : ndarray (n, k)
+        Displacement, velocity and acceleration; u and v become the predictors.
+    c_uv, c_ua, c_va : float
+        Predictor coefficients (:func:`modaltsb.solvers.system.predictor_coefficients`).
+
+    Returns
+    -------
+    ndarray (n, k)
+        −(K u + C v), a new array.
+    """
+    if (_fits(K, u) and _fits(C, v) and v.shape == u.shape and a.shape == u.shape
+            and a.dtype == np.float64 and a.flags.c_contiguous):
+        out = np.empty_like(u)
+        _predict_internal(K.indptr, K.indices, K.data, C.indptr, C.indices, C.data, u, v, a,
+                          float(c_uv), float(c_ua), float(c_va), out)
+        return out
+    predict_in_place(u, v, a, c_uv, c_ua, c_va)
+    return internal_force(K, C, 1.0, u, 1.0, v)
 
 
 def _fits(A, x) -> bool:

@@ -153,6 +153,27 @@ def test_spread_add_adds_the_transposed_contact_rows_in_place():
     assert np.abs(out - ref).max() <= 1e-13 * np.abs(ref).max()
 
 
+def test_contact_rows_read_many_columns_as_the_sparse_rows():
+    """ContactRows.read of many columns (compiled), of few (gathered) and of one equals
+    [B; B'; B''] q built as a sparse matrix, for every block of derivatives asked."""
+    import modaltsb.solvers.deterministic as det
+    from modaltsb.case import load_case
+
+    from cases import ONE_SPAN
+    rs = det.setup(load_case(overrides={**ONE_SPAN, "reduction.method": "none",
+                                        "analysis.duration": 0.3}))
+    rows = rs.model.contact(0.05)
+    rng = np.random.default_rng(9)
+    n = rows.n_r
+    for k in (9, 3, 1):
+        u = rng.standard_normal((rows.n_q, k))
+        for first, count in ((0, 3), (0, 2), (0, 1), (1, 2)):
+            ref = rows.Bh[first * n:(first + count) * n] @ u
+            got = rows.read(u, first, count)
+            assert got.shape == ref.shape
+            assert np.abs(got - ref).max() <= 1e-13 * np.abs(ref).max()
+
+
 def test_staged_solves_equal_two_full_solves():
     """StagedSolve: the contact rows of S⁻¹ g and then S⁻¹ (g − Bᵀ μ) equal two full
     solves with the rows applied, on a model's half and whole S (several chunks of

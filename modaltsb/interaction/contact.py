@@ -24,6 +24,7 @@ import copy
 from dataclasses import dataclass
 from functools import cached_property
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 
@@ -35,6 +36,27 @@ from modaltsb.structure.builder import levels
 __all__ = ["ContactRows", "ContactReader"]
 
 _ROW = {"Z": 2, "Y": 1}
+
+
+@numba.njit(cache=True, nogil=True)
+def _read_columns(u, cols, vals, first, count, out):  # pragma: no cover
+    """out[d n_r + r] = Σ_j vals[first + d, r, j] u[cols[r, j]] for d < count: each state
+    row a row reads is loaded once for all its derivatives (no gathered copy)."""
+    n_r, kp = cols.shape
+    k = u.shape[1]
+    for d in range(count):
+        for r in range(n_r):
+            for c in range(k):
+                out[d * n_r + r, c] = 0.0
+    for r in range(n_r):
+        for j in range(kp):
+            i = cols[r, j]
+            for d in range(count):
+                w = vals[first + d, r, j]
+                if w != 0.0:
+                    o = d * n_r + r
+                    for c in range(k):
+                        out[o, c] += w * u[i, c]
 
 
 @dataclass(frozen=True, eq=False)
@@ -134,6 +156,11 @@ class ContactRows:
         n = self.n_r
         if self.dense is not None:
             return self.dense[first * n:(first + count) * n] @ u
+        if (u.ndim == 2 and u.shape[1] > 4 and u.dtype == np.float64
+                and u.flags.c_contiguous and self.vals.dtype == np.float64):
+            out = np.empty((count * n, u.shape[1]))           # many columns: compiled
+            _read_columns(u, self.cols, self.vals, first, count, out)
+            return out
         g = u[self.cols]                                      # (n_r, k[, n_col])
         v = self.vals[first:first + count]
         if u.ndim == 1:

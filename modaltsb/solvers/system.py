@@ -626,6 +626,66 @@ class SmallOps:
     #: (rows (n_b, b_i), columns (n_b, b_j), values (n_b, b_i, b_j)), padded with the
     #: index n_r (rows) and 3 n_r (columns) of a zero row; None when Q has one block.
     blocks: tuple | None = None
+    #: Y, S_v⁻¹ and S_v⁻¹ W by the cars of :class:`VehicleOperator` (inputs and DOFs
+    #: numbered car by car): (Y (n_b, w_r, w_v), S_v⁻¹ (n_b, w_v, w_v), S_v⁻¹ W
+    #: (n_b, w_v, 3 w_r)); None when the train is not in equal car blocks.
+    cars: tuple | None = None
+
+    def vehicle_solve(self, g_v: np.ndarray) -> np.ndarray:
+        """S_v⁻¹ g_v, by the car blocks for many columns.
+
+        Parameters
+        ----------
+        g_v : ndarray (n_v, n_col)
+            Vehicle right-hand sides (real or complex).
+
+        Returns
+        -------
+        ndarray (n_v, n_col)
+        """
+        if self.cars is None or g_v.ndim != 2 or g_v.shape[1] <= 4:
+            return lu_solve(self.Sv_lu, g_v)
+        n_b, w_v = self.cars[1].shape[:2]
+        return np.matmul(self.cars[1], g_v.reshape(n_b, w_v, -1)).reshape(g_v.shape)
+
+    def Y_times(self, x_v: np.ndarray) -> np.ndarray:
+        """Y x_v (n_r, n_col), by the car blocks for many columns.
+
+        Parameters
+        ----------
+        x_v : ndarray (n_v, n_col)
+            Operand.
+
+        Returns
+        -------
+        ndarray (n_r, n_col)
+        """
+        if self.cars is None or x_v.ndim != 2 or x_v.shape[1] <= 4:
+            return self.Y @ x_v
+        Yb = self.cars[0]
+        n_b, w_r, w_v = Yb.shape
+        return np.matmul(Yb, x_v.reshape(n_b, w_v, -1)).reshape(n_b * w_r, -1)
+
+    def SvW_times(self, p: np.ndarray) -> np.ndarray:
+        """S_v⁻¹ W p (n_v, n_col) for p = [B; B'; B''] parts (3 n_r, n_col), by the car
+        blocks for many columns.
+
+        Parameters
+        ----------
+        p : ndarray (3 n_r, n_col)
+            Operand.
+
+        Returns
+        -------
+        ndarray (n_v, n_col)
+        """
+        if self.cars is None or p.ndim != 2 or p.shape[1] <= 4:
+            return self.SvW @ p
+        Wb = self.cars[2]
+        n_b, w_v, w3 = Wb.shape
+        k = p.shape[1]
+        pb = p.reshape(3, n_b, w3 // 3, k).transpose(1, 0, 2, 3).reshape(n_b, w3, k)
+        return np.matmul(Wb, pb).reshape(n_b * w_v, k)
 
     def Q_times(self, X: np.ndarray) -> np.ndarray:
         """Q X for X of shape (3 n_r, n_col), by the blocks of Q where it has them.
@@ -713,7 +773,31 @@ def small_ops(model: CoupledModel, cm: float, cc: float, ck: float,
             raise SolverError("vehicle effective matrix is singular")
         SvW = sla.lu_solve(Sv_lu, W, check_finite=False)
     Q = X - Y @ SvW if model.n_v else X
-    return SmallOps(X, Y, W, Sv_lu, SvW, Q, not model.n_v and not np.any(Q), _input_blocks(Q))
+    return SmallOps(X, Y, W, Sv_lu, SvW, Q, not model.n_v and not np.any(Q), _input_blocks(Q),
+                    _car_blocks(model, Y, S_v, SvW))
+
+
+def _car_blocks(model, Y, S_v, SvW) -> tuple | None:
+    """(Y, S_v⁻¹, S_v⁻¹ W) by the cars of ``model.vehicle_blocks``
+    (:attr:`SmallOps.cars`), or None when the train has no equal car blocks or a matrix
+    has an entry outside them."""
+    op = model.vehicle_blocks if model.n_v else None
+    if op is None:
+        return None
+    n_b, w_r, w_v = op.n_b, op.w_r, op.w_v
+    b = np.arange(n_b)
+    Yb = Y.reshape(n_b, w_r, n_b, w_v)
+    Sb = S_v.reshape(n_b, w_v, n_b, w_v)
+    Wb = SvW.reshape(n_b, w_v, 3, n_b, w_r)
+    off = np.ones((n_b, n_b), bool)
+    off[b, b] = False
+    if (np.any(np.where(off[:, None, :, None], Yb, 0.0))
+            or np.any(np.where(off[:, None, :, None], Sb, 0.0))
+            or np.any(np.where(off[:, None, None, :, None], Wb, 0.0))):
+        return None
+    Sinv = np.linalg.inv(np.ascontiguousarray(Sb[b, :, b]))
+    return (np.ascontiguousarray(Yb[b, :, b]), Sinv,
+            np.ascontiguousarray(Wb[b, :, :, b].reshape(n_b, w_v, 3 * w_r)))
 
 
 def lu_solve(lu, b: np.ndarray) -> np.ndarray:
@@ -772,14 +856,14 @@ def contact_solve(model, ops, G, p0, g_v):
     rhs = ops.Q_times(p0)
     Svg = None
     if n_v:
-        Svg = lu_solve(ops.Sv_lu, g_v)
-        rhs = rhs + ops.Y @ Svg
+        Svg = ops.vehicle_solve(g_v)
+        rhs = rhs + ops.Y_times(Svg)
     try:
         lu = sla.lu_factor(A, check_finite=False)
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise SolverError(f"coupled contact system is singular: {exc}") from None
     mu = lu_solve(lu, rhs)
-    x_v = (Svg - ops.SvW @ (p0 - G @ mu)) if n_v else np.zeros((0, p0.shape[1]), p0.dtype)
+    x_v = (Svg - ops.SvW_times(p0 - G @ mu)) if n_v else np.zeros((0, p0.shape[1]), p0.dtype)
     return mu, x_v
 
 

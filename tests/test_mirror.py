@@ -183,6 +183,18 @@ def test_the_split_monte_carlo_equals_the_whole_one(monkeypatch):
     for name, ref in whole.mean.items():
         if name not in ("girder_disp_y", "girder_acc_y", "carbody_acc_y"):
             assert np.abs(split.mean[name] - ref).max() <= 1e-10 * np.abs(ref).max(), name
+    # one parity only: vertical alone runs on the symmetric half alone; alignment alone
+    # runs its samples on the antisymmetric half beside the mean on the symmetric one
+    for comps, names, n_parts in ((["vertical"], ("girder_disp_z", "wheel_force_z"), 0),
+                                  (["alignment"], ("girder_disp_y", "wheel_force_y"), 2)):
+        rsr = random_setup(case.replace({"irregularity.components": comps}))
+        together.clear()
+        split = mc.sample_moments(rsr, 3, block_columns=4)
+        assert together == ([n_parts] if n_parts else [])
+        whole = mc.sample_moments(rsr, 3, block_columns=4, split=False)
+        for name in names:
+            ref = whole.s2[name]
+            assert np.abs(split.s2[name] - ref).max() <= 1e-10 * np.abs(ref).max(), name
 
 
 def test_an_unsymmetric_model_gets_no_mirror():

@@ -324,8 +324,13 @@ def sample_moments(rsr: RandomSetup, n_samples: int, errors: str = "raise",
         # and its antisymmetric part on the other, stepped in turn and added per record
         sym, anti = parts
         e_sym = Excitation(gamma, _sample_irregularity(rsr, samples, True, sym), 1)
+        rs_sym = on_half(run, e_sym)
+        if not N or not anti:        # the mean alone, or no antisymmetric component
+            integrate(rs_sym.model, e_sym, run.dt, run.n_steps, run.scheme,
+                      lambda r: rec.add(r.t, outputs(rs_sym, r)), progress=prog)
+            return
         e_anti = Excitation(np.zeros(N), _sample_irregularity(rsr, samples, False, anti), -1)
-        rs_sym, rs_anti = on_half(run, e_sym), on_half(run, e_anti)
+        rs_anti = on_half(run, e_anti)
         halves = _HalfRecords(rec, rs_sym, rs_anti, outputs)
         integrate_together([(rs_sym.model, e_sym, halves.sym),
                             (rs_anti.model, e_anti, halves.anti)],

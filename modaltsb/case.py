@@ -875,9 +875,9 @@ def _ignored_rules(case: Case) -> list[tuple[str, tuple[str, ...]]]:
                       ("reduction.system_cutoff_hz", "reduction.system_damping",
                        "reduction.system_residual")))
     # the active window: Newmark runs on the mirror halves of the unreduced model
-    if a.method == "monte_carlo" and ir.profile:
-        rules.append(("analysis.method = 'monte_carlo' with irregularity.profile (a measured "
-                      "profile has no mirror parity: the samples run on the whole structure)",
+    if a.method in ("deterministic", "monte_carlo") and ir.profile:
+        rules.append((f"analysis.method = {a.method!r} with irregularity.profile (a measured "
+                      "profile has no mirror parity: the run is on the whole structure)",
                       ("analysis.window_m",)))
     if a.integrator != "newmark":
         rules.append((f"analysis.integrator = {a.integrator!r}", ("analysis.window_m",)))
@@ -903,8 +903,9 @@ def ignored_keys(case: Case) -> dict[str, str]:
     of a deterministic run only with a profile), ``analysis.integrator`` (``rho_inf`` only
     for generalized-α), ``analysis.dt`` (``steps_per_period`` only for the automatic step),
     ``reduction.system_modes`` (the ``system_*`` keys only for truncated system modes), and
-    ``analysis.window_m``, read only by Newmark runs on the unreduced model (a Monte Carlo
-    run with a measured profile runs whole and does not read it either).
+    ``analysis.window_m``, read only by Newmark runs on the unreduced model (a
+    deterministic or Monte Carlo run with a measured profile runs whole and does not read
+    it either).
 
     Parameters
     ----------

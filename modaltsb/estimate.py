@@ -460,6 +460,23 @@ def _live_components(case: Case, blocks) -> int:
     return int(np.sum(np.any(T != 0.0, axis=0)))
 
 
+def _monte_carlo_halves(case: Case, blocks, whole: bool) -> tuple[int, int]:
+    """(half runs per block, halves per sample) of a Monte Carlo run
+    (:mod:`modaltsb.solvers.montecarlo`): the mean and the symmetric components (vertical,
+    gauge) on the symmetric half, the antisymmetric ones (alignment, cross level) on the
+    other; (1, 1) for a ``whole`` structure (modal, none) or a run with a profile."""
+    import numpy as np
+
+    from modaltsb.interaction.irregularity import rail_map
+
+    if whole or case.irregularity.profile:
+        return 1, 1
+    T = rail_map(tuple(case.irregularity.components))      # (Z_L, Z_R, Y_L, Y_R) × C
+    anti = bool(np.any((T[0] == -T[1]) & (T[2] == T[3]) & np.any(T != 0.0, axis=0)))
+    sym = bool(np.any((T[0] == T[1]) & (T[2] == -T[3]) & np.any(T != 0.0, axis=0)))
+    return 1 + anti, int(sym) + int(anti)
+
+
 def _time_grid(case: Case, blocks) -> tuple[float, int, float]:
     from modaltsb.solvers.deterministic import time_step
 
@@ -573,11 +590,13 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
     if count_modes and r.method == "craig_bampton":
         comps = reduced_counts(case, comps)
     dt, n_steps, duration = _time_grid(case, blocks)
-    # the active window runs on the mirror halves of the FE model (not Monte Carlo's whole)
+    # the active window runs on the mirror halves of the FE model (a deterministic or
+    # Monte Carlo run with a profile runs whole)
     window = (window_fraction(case, blocks, duration)
               if r.method == "none" and r.system_modes != "truncated"
-              and a.integrator == "newmark" and method != "monte_carlo"
-              and not (method == "deterministic" and case.irregularity.profile) else 1.0)
+              and a.integrator == "newmark"
+              and not (method in ("deterministic", "monte_carlo")
+                       and case.irregularity.profile) else 1.0)
     n_t = n_steps + 1
     notes = []
 
@@ -675,12 +694,13 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
             per_col = (_c("column_fe_per_dof") * (n_coord if n_coord is not None else n_dofs)
                        * (_c("column_fe_whole") if whole else window)
                        + _c("column_fe_per_input") * n_r)
-        halves = 1
+        runs = 1
         if method == "monte_carlo":
-            halves = 1 if modal or case.irregularity.profile else 2
+            # half runs of a block and halves a sample is solved on (its parities)
+            runs, halves = _monte_carlo_halves(case, blocks, modal or not n_dofs)
             per_col = (halves * per_col + _c("mc_harmonic") * n_r
                        * case.irregularity.n_wavenumbers * len(case.irregularity.components))
-        tp["time steps"] = n_steps * (n_blocks * halves * base_step + n_col * per_col) / speedup
+        tp["time steps"] = n_steps * (n_blocks * runs * base_step + n_col * per_col) / speedup
         if method == "pem":
             tp["expected maxima"] = (_c("peak_level") * 241
                                      * _response_elements(case, n_vehicles, n_wheelsets) * n_t)

@@ -87,11 +87,12 @@ def run(case, cache=None, saved=None) -> Run:
     """Run a case, timed, keeping its warnings (one line each).
 
     With ``saved``, the result is also written to ``saved/<digest>.nc`` (the digest of the
-    case's TOML text), with its wall time, peak memory and warnings as attributes, and a
-    later call with the same case reads it back instead of running again: a long study
-    that is stopped resumes from the runs it has finished.  A file whose ``case``
-    attribute differs from the case (a digest collision, an edited file) is run again
-    and overwritten.
+    case's TOML text and of its profile file, if any), with its wall time, peak memory,
+    warnings and the code that made it (:func:`code_identity`) as attributes, and a later
+    call with the same case and code reads it back instead of running again (with the
+    warnings it recorded, not said again): a long study that is stopped resumes from the runs it has
+    finished.  A file of another case (a digest collision, an edited file), made by other
+    code, or unreadable is run again and overwritten.
 
     Parameters
     ----------
@@ -107,17 +108,17 @@ def run(case, cache=None, saved=None) -> Run:
     Run
         ``wall_time`` and ``peak_memory`` of a saved run are those it was made with.
     """
-    path = None
+    path = code = None
     if saved is not None:
         text = case_to_toml(case)
-        path = Path(saved) / f"{hashlib.sha256(text.encode()).hexdigest()[:20]}.nc"
-        if path.is_file():
-            ds = modaltsb.open_result(path)
-            if ds.attrs.get("case") == text:
-                a = ds.attrs
-                return Run(ds, float(a["study_wall_time"]), float(a["study_peak_memory"]),
-                           [w for w in str(a.get("study_warnings", "")).split("\n") if w],
-                           path)
+        key = hashlib.sha256(text.encode())
+        if case.irregularity.profile:            # the profile's numbers, not only its path
+            key.update(Path(case.irregularity.profile).read_bytes())
+        path = Path(saved) / f"{key.hexdigest()[:20]}.nc"
+        code = code_identity()
+        got = _read_saved(path, text, code)
+        if got is not None:
+            return got
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         m = measure(lambda: modaltsb.run(case, CACHE if cache is None else cache))
@@ -131,9 +132,47 @@ def run(case, cache=None, saved=None) -> Run:
         path.parent.mkdir(parents=True, exist_ok=True)
         ds = m.result.copy()
         ds.attrs.update({"study_wall_time": m.wall_time, "study_peak_memory": m.peak_memory,
-                         "study_warnings": "\n".join(said)})
+                         "study_warnings": "\n".join(said), "study_code": code})
         write_netcdf(ds, path, overwrite=True)
     return Run(m.result, m.wall_time, m.peak_memory, said)
+
+
+def _read_saved(path: Path, text: str, code: str) -> Run | None:
+    """The saved run at ``path`` when it holds the case ``text`` made by the code ``code``
+    (with the warnings it recorded), else None (missing, unreadable, another case or
+    code)."""
+    if not path.is_file():
+        return None
+    try:
+        ds = modaltsb.open_result(path)
+    except (OSError, ValueError, KeyError):
+        return None                               # unreadable: run again and overwrite
+    a = ds.attrs
+    if a.get("case") != text or a.get("study_code") != code:
+        return None
+    said = [w for w in str(a.get("study_warnings", "")).split("\n") if w]
+    return Run(ds, float(a["study_wall_time"]), float(a["study_peak_memory"]), said, path)
+
+
+def code_identity() -> str:
+    """The code a saved run is made with: the package version, the git commit of the
+    repository, and a digest of the uncommitted changes to ``modaltsb/`` when there are
+    any; a run made by other code is not read back."""
+    import subprocess
+
+    ident = f"modaltsb {modaltsb.__version__}"
+    try:
+        git = ["git", "-C", str(ROOT)]
+        head = subprocess.run(git + ["rev-parse", "HEAD"], capture_output=True, text=True,
+                              check=True, timeout=20).stdout.strip()
+        diff = subprocess.run(git + ["diff", "HEAD", "--", "modaltsb"], capture_output=True,
+                              check=True, timeout=20).stdout
+    except (OSError, subprocess.SubprocessError):
+        return ident
+    ident += f", commit {head}"
+    if diff:
+        ident += f" + changes {hashlib.sha256(diff).hexdigest()[:12]}"
+    return ident
 
 
 def command(script: str, full: bool, overrides=None) -> str:

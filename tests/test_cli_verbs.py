@@ -255,6 +255,26 @@ def test_pem_columns_are_those_the_run_integrates():
     assert est.n_columns == 2 * live * 150 + 1 and est.n_blocks >= 1
 
 
+def test_monte_carlo_estimate_counts_its_halves_and_the_window():
+    """A Monte Carlo sample is a column on each mirror half (its symmetric and antisymmetric
+    components): the estimate counts the window (shorter with it on), two halves for all
+    four components, one for vertical alone (the symmetric half) and for alignment alone
+    (its samples on the antisymmetric half, the mean beside them), and one whole run with
+    a measured profile."""
+    from modaltsb.estimate import _monte_carlo_halves
+    from modaltsb.vehicle.train import build_train
+
+    mc = load_case(overrides={"analysis.method": "monte_carlo"})
+    on, off = estimate(mc), estimate(mc.replace({"analysis.window_m": 0.0}))
+    assert on.time_s < 0.8 * off.time_s
+    blocks = build_train(mc, mc.analysis.speed_kmh / 3.6)
+    for comps, want in (((), (2, 2)), (("vertical", "gauge"), (1, 1)),
+                        (("alignment",), (2, 1)), (("cross_level", "vertical"), (2, 2))):
+        case = mc.replace({"irregularity.components": list(comps)}) if comps else mc
+        assert _monte_carlo_halves(case, blocks, False) == want, comps
+    assert _monte_carlo_halves(mc, blocks, True) == (1, 1)
+
+
 def test_default_case_estimate_matches_the_measured_run():
     """docs/performance.md: the README main job took 47.8 s and 0.88 GB (2026-12-23, the
     mirror split on); the cost model is calibrated there and must stay within its stated

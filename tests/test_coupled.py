@@ -573,3 +573,43 @@ def test_generalized_alpha_rho08_agrees_with_newmark_within_time_step_error():
         e_nm = _richardson(nm[k], nm2[k], nm[k])
         assert diffs[0] < e_nm, (k, diffs, e_nm)
         assert diffs[0] / diffs[1] > 3.0, (k, diffs)
+
+
+def test_parts_stepped_together_record_as_each_alone():
+    """integrate_together: two parts (the train's weight and 8 irregularity columns) stepped
+    in turn, keeping every 3rd step of a run whose length is not a multiple of 3, record
+    the same instants and values as each integrated alone, in the order of the parts at
+    each instant, and the last part's progress reaches the last step."""
+    from modaltsb.solvers.coupled import integrate_together
+
+    rs = _short_slab_setup()
+    is_z = rs.input_dir == "Z"
+    rng = np.random.default_rng(3)
+    n = 8
+    irr = _sine_profiles(is_z, rng.uniform(-1e-3, 1e-3, n), rng.uniform(2.0, 20.0, n),
+                         rng.uniform(-1e-3, 1e-3, n), rng.uniform(3.0, 30.0, n))
+    excs = [Excitation(np.ones(1)), Excitation(np.zeros(n), irr)]
+    n_steps = 3 * (rs.n_steps // 3) - 1 if rs.n_steps > 6 else 5
+    order, seen, prog = [], [{}, {}], []
+
+    def recorder(i):
+        def rec(r):
+            order.append((i, r.t))
+            for f, value in standard_outputs(rs, r).items():
+                seen[i].setdefault(f, []).append(value)
+        return rec
+
+    integrate_together([(rs.model, e, recorder(i)) for i, e in enumerate(excs)], rs.dt,
+                       n_steps, rs.scheme, record_every=3,
+                       progress=lambda s, total: prog.append((s, total)))
+    assert prog[-1] == (n_steps, n_steps) and n_steps % 3
+    times = [t for i, t in order if i == 0]
+    assert order == [(i, t) for t in times for i in (0, 1)]
+    assert len(times) == n_steps // 3 + 1
+    for i, e in enumerate(excs):
+        alone = {}
+        integrate(rs.model, e, rs.dt, n_steps, rs.scheme,
+                  lambda r: [alone.setdefault(f, []).append(v)
+                             for f, v in standard_outputs(rs, r).items()], record_every=3)
+        for f, values in alone.items():
+            assert _rel(np.array(seen[i][f]), np.array(values)) <= 1e-13, (i, f)

@@ -239,8 +239,7 @@ def test_newmark_updates_in_one_pass_equal_the_axpy_form():
 def test_predictors_in_the_sweep_of_the_internal_force_equal_the_two_passes():
     """predict_internal (each row predicted just before the first row of K or C that reads
     it) gives the same predictors and −(K u + C v) as predict_in_place followed by
-    internal_force, bit for bit, on a pattern whose rows read rows far ahead and behind;
-    one column takes the fallback."""
+    internal_force, bit for bit, on a pattern whose rows read rows far ahead and behind."""
     from modaltsb.solvers.products import internal_force, predict_in_place, predict_internal
     rng = np.random.default_rng(11)
     n = 90
@@ -248,7 +247,7 @@ def test_predictors_in_the_sweep_of_the_internal_force_equal_the_two_passes():
     K = sp.csr_matrix(A + A.T + sp.eye(n))
     C = sp.csr_matrix(sp.random(n, n, density=0.05, random_state=6) + sp.eye(n))
     assert max(K.indices[K.indptr[i]:K.indptr[i + 1]].max() - i for i in range(n)) > n // 2
-    for k in (7, 1):
+    for k in (7, 2):
         u, v, a = (rng.standard_normal((n, k)) for _ in range(3))
         u1, v1 = u.copy(), v.copy()
         predict_in_place(u1, v1, a, 0.3, 0.02, 0.5)

@@ -452,6 +452,13 @@ def test_keys_the_method_ignores_warn(tmp_path):
     measured = mc.replace({"analysis.window_m": 80.0, "irregularity.profile": str(profile)})
     assert ignored_keys(measured)["analysis.window_m"].startswith(
         "analysis.method = 'monte_carlo' with irregularity.profile")
+    det_measured = load_case(overrides={**OVERRIDES, "analysis.window_m": 80.0,
+                                        "irregularity.profile": str(profile)})
+    assert ignored_keys(det_measured)["analysis.window_m"].startswith(
+        "analysis.method = 'deterministic' with irregularity.profile")
+    assert "analysis.window_m" not in ignored_keys(load_case(overrides={
+        **OVERRIDES, "analysis.method": "pem", "analysis.window_m": 80.0,
+        "irregularity.profile": str(profile)}))
     assert "analysis.window_m" in ignored_keys(load_case(overrides={
         **OVERRIDES, "analysis.window_m": 0.0, "reduction.method": "craig_bampton"}))
     assert "analysis.window_m" not in ignored_keys(load_case(overrides={

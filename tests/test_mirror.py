@@ -168,8 +168,10 @@ def test_the_split_monte_carlo_equals_the_whole_one(monkeypatch):
     assert mc._split(rsr) == ([0, 3], [1, 2])          # COMPONENTS: z_v, y_a, Δh, y_g
     together = []
     real = mc.integrate_together
+    widths = []
     monkeypatch.setattr(mc, "integrate_together",
                         lambda parts, *a, **k: together.append(len(parts)) or
+                        widths.append([e.n_col for _, e, _ in parts]) or
                         real(parts, *a, **k))
     split = mc.sample_moments(rsr, 6, block_columns=4)
     assert together == [2, 2]                           # two blocks, each on both halves
@@ -189,8 +191,11 @@ def test_the_split_monte_carlo_equals_the_whole_one(monkeypatch):
                                   (["alignment"], ("girder_disp_y", "wheel_force_y"), 2)):
         rsr = random_setup(case.replace({"irregularity.components": comps}))
         together.clear()
+        widths.clear()
         split = mc.sample_moments(rsr, 3, block_columns=4)
         assert together == ([n_parts] if n_parts else [])
+        # alignment alone: the symmetric half carries the mean only, the other the samples
+        assert widths == ([[1, 3]] if n_parts else [])
         whole = mc.sample_moments(rsr, 3, block_columns=4, split=False)
         for name in names:
             ref = whole.s2[name]

@@ -167,12 +167,17 @@ def test_scaled_suspension_copies_the_car():
 
 
 def test_a_saved_run_is_read_back_for_the_same_case_only(tmp_path, monkeypatch):
+    """A study's saved run is read back, with its wall time and warnings, for the same case
+    and code; another case, an edited file, a run made by other code and an unreadable
+    file are run again."""
     import _study
 
     case = modaltsb.load_case(overrides={**_study.SMALL, "track.kind": "rigid",
-                                         "analysis.duration": 0.02})
+                                         "analysis.duration": 0.02,
+                                         "irregularity.n_wavenumbers": 100})
     first = _study.run(case, saved=tmp_path)
     assert first.read_from is None and len(list(tmp_path.glob("*.nc"))) == 1
+    assert len(first.warnings) == 2                   # two keys a deterministic run ignores
     calls = []
     monkeypatch.setattr(modaltsb, "run", lambda *a, **k: calls.append(a) or first.result)
     again = _study.run(case, saved=tmp_path)
@@ -189,3 +194,9 @@ def test_a_saved_run_is_read_back_for_the_same_case_only(tmp_path, monkeypatch):
     from modaltsb.results import write_netcdf
     write_netcdf(ds, path, overwrite=True)
     assert _study.run(case, saved=tmp_path).read_from is None and len(calls) == 2
+    assert _study.run(case, saved=tmp_path).read_from == path      # rewritten: read back
+    # made by other code, or unreadable: run again
+    monkeypatch.setattr(_study, "code_identity", lambda: "modaltsb 0.0, commit other")
+    assert _study.run(case, saved=tmp_path).read_from is None and len(calls) == 3
+    path.write_bytes(b"not a netCDF file")
+    assert _study.run(case, saved=tmp_path).read_from is None and len(calls) == 4

@@ -96,21 +96,23 @@ def test_one_car_or_unequal_cars_keep_the_dense_products():
 def test_the_contact_system_by_car_blocks_equals_the_dense_one():
     """Three cars: the contact system's vehicle side by car blocks (S_v⁻¹ from each car's
     inverse, Y and S_v⁻¹ W by blocks) gives the contact unknowns μ and the vehicle
-    accelerations of the dense LU and products to 1e-12 of their max; a train without
-    equal car blocks keeps the dense ones."""
+    accelerations of the dense LU and products to 1e-12 of their max, with a step's
+    weights, the static start's and the initial acceleration's; a train without equal
+    car blocks keeps the dense ones."""
     model = det.setup(load_case(overrides=CASE)).model
-    ops = system.small_ops(model, 1.0, 2.5e-4, 6.25e-8)
-    assert [c.shape for c in ops.cars] == [(3, 16, 23), (3, 23, 23), (3, 23, 48)]
-    dense = dataclasses.replace(ops, cars=None)
     rng = np.random.default_rng(5)
     n_r = model.n_r
     G = 1e-9 * rng.standard_normal((3 * n_r, n_r))
-    for k in (9, 2):
-        p0 = 1e-4 * rng.standard_normal((3 * n_r, k))
-        g_v = 1e4 * rng.standard_normal((model.n_v, k))
+    # a step's weights, the static start's (K alone, no convective terms) and a_0's (M)
+    for weights in ((1.0, 2.5e-4, 6.25e-8), (0.0, 0.0, 1.0, False), (1.0, 0.0, 0.0)):
+        ops = system.small_ops(model, *weights)
+        assert [c.shape for c in ops.cars] == [(3, 16, 23), (3, 23, 23), (3, 23, 48)]
+        dense = dataclasses.replace(ops, cars=None)
+        p0 = 1e-4 * rng.standard_normal((3 * n_r, 9))
+        g_v = 1e4 * rng.standard_normal((model.n_v, 9))
         got = system.contact_solve(model, ops, G, p0, g_v)
         want = system.contact_solve(model, dense, G, p0, g_v)
         for x, y in zip(got, want):
-            assert np.abs(x - y).max() <= 1e-12 * np.abs(y).max()
+            assert np.abs(x - y).max() <= 1e-12 * np.abs(y).max(), weights
     one = det.setup(load_case(overrides={**ONE_SPAN, "analysis.duration": 0.2})).model
     assert system.small_ops(one, 1.0, 2.5e-4, 6.25e-8).cars is None

@@ -260,8 +260,15 @@ def integrate_together(parts, dt: float, n_steps: int, scheme: Scheme,
         runs = [_steps(m, e, dt, n_steps, scheme, rec, record_every,
                        progress if i == last else None)
                 for i, (m, e, rec) in enumerate(parts)]
-        for _ in zip(*runs):
-            pass
+        try:
+            for _ in zip(*runs):
+                pass
+            for run in runs[1:]:     # the steps after the last record (zip stops at the
+                for _ in run:        # first part that ends)
+                    pass
+        finally:                     # a failed part frees the others' suspended frames
+            for run in runs:
+                run.close()
 
 
 def _steps(model, excitation, dt, n_steps, scheme, record, record_every, progress):

@@ -179,15 +179,20 @@ class _HalfRecords:
         self.t = 0.0
 
     def sym(self, rec: StepRecord) -> None:
+        """Keep the symmetric half's responses of this instant."""
         self.kept = self.outputs(self.rs_sym, rec)
         self.t = rec.t
 
     def anti(self, rec: StepRecord) -> None:
+        """Add the antisymmetric half's responses and hand the sums to the recorder."""
         kept, self.kept = self.kept, None
         if kept is None or rec.t != self.t:
             raise RuntimeError("Monte Carlo halves out of step")     # integrate_together
         for name, val in self.outputs(self.rs_anti, rec).items():
-            kept[name][..., 1:] += val
+            if kept[name].shape[-1] == 1:        # the mean alone on the symmetric half
+                kept[name] = np.concatenate([kept[name], val], axis=-1)
+            else:
+                kept[name][..., 1:] += val
         self.recorder.add(rec.t, kept)
 
 
@@ -277,8 +282,10 @@ def sample_moments(rsr: RandomSetup, n_samples: int, errors: str = "raise",
         What a failing sample does: abort, or be recorded and left out.
     outputs : callable
         ``outputs(run, rec) -> {name: array (dims…, n_col)}``, linear in the columns
-        (default the standard responses): with the mirror split, the responses of a
-        sample's two halves are added.
+        (default the standard responses).  With the mirror split it is called with each
+        half's run (:func:`~modaltsb.solvers.deterministic.on_half`), whose ``rec.u_s``
+        are half coordinates: read the structure through ``run.output_stack``, not from
+        ``rec.u_s`` directly; the two halves' responses are added.
     block_columns : int, optional
         Columns per integration (default from the memory budget).
 
@@ -323,7 +330,10 @@ def sample_moments(rsr: RandomSetup, n_samples: int, errors: str = "raise",
         # each sample as its symmetric part (with the mean) on one half of the structure
         # and its antisymmetric part on the other, stepped in turn and added per record
         sym, anti = parts
-        e_sym = Excitation(gamma, _sample_irregularity(rsr, samples, True, sym), 1)
+        if sym or not anti or not N:
+            e_sym = Excitation(gamma, _sample_irregularity(rsr, samples, True, sym), 1)
+        else:                        # no symmetric component: the mean alone there
+            e_sym = Excitation(gamma[:1], _sample_irregularity(rsr, [], True), 1)
         rs_sym = on_half(run, e_sym)
         if not N or not anti:        # the mean alone, or no antisymmetric component
             integrate(rs_sym.model, e_sym, run.dt, run.n_steps, run.scheme,
@@ -348,17 +358,19 @@ def sample_moments(rsr: RandomSetup, n_samples: int, errors: str = "raise",
                 raise SolverError(f"the mean column (train weight) failed: {exc}") from None
             if errors == "raise":
                 raise
-            parts, fails = [], {}
-            if first:                    # the mean alone (raises if it is what fails)
-                parts, fails = run_block([], True)
-            if len(samples) == 1:
-                return parts, {**fails, int(samples[0]): str(exc)}
-            half = len(samples) // 2
-            for sub in (samples[:half], samples[half:]):
-                p, f = run_block(sub, False)
-                parts, fails = parts + p, {**fails, **f}
-            return parts, fails
-        return [(local, samples, first)], {}
+            message = str(exc)       # retried below, once the failed block's frames are freed
+        else:
+            return [(local, samples, first)], {}
+        parts, fails = [], {}
+        if first:                    # the mean alone (raises if it is what fails)
+            parts, fails = run_block([], True)
+        if len(samples) == 1:
+            return parts, {**fails, int(samples[0]): message}
+        half = len(samples) // 2
+        for sub in (samples[:half], samples[half:]):
+            p, f = run_block(sub, False)
+            parts, fails = parts + p, {**fails, **f}
+        return parts, fails
 
     total = _Sums(n_t)
     failed = np.zeros(n_samples, dtype=bool)

@@ -637,11 +637,12 @@ class SmallOps:
         Parameters
         ----------
         g_v : ndarray (n_v, n_col)
-            Vehicle right-hand sides (real or complex).
+            Vehicle right-hand sides (real or complex) [N, N m].
 
         Returns
         -------
         ndarray (n_v, n_col)
+            [m s-2, rad s-2] for a step's weights.
         """
         if self.cars is None or g_v.ndim != 2 or g_v.shape[1] <= 4:
             return lu_solve(self.Sv_lu, g_v)
@@ -654,11 +655,12 @@ class SmallOps:
         Parameters
         ----------
         x_v : ndarray (n_v, n_col)
-            Operand.
+            Vehicle accelerations [m s-2, rad s-2] (or another vehicle-DOF operand).
 
         Returns
         -------
         ndarray (n_r, n_col)
+            Forces at the inputs [N] for accelerations.
         """
         if self.cars is None or x_v.ndim != 2 or x_v.shape[1] <= 4:
             return self.Y @ x_v
@@ -673,11 +675,13 @@ class SmallOps:
         Parameters
         ----------
         p : ndarray (3 n_r, n_col)
-            Operand.
+            Contact-row values (accelerations [m s-2] and their x-derivatives [s-2],
+            [m-1 s-2] for a step).
 
         Returns
         -------
         ndarray (n_v, n_col)
+            [m s-2, rad s-2] for a step's weights.
         """
         if self.cars is None or p.ndim != 2 or p.shape[1] <= 4:
             return self.SvW @ p

@@ -64,8 +64,9 @@ COST = {
                         "Carlo N = 200 on the whole structure, 76 ms per step on 2 workers"),
     "column_modal": (0.44e-3, "s", "system-mode stepper per column and step at 4 887 modes "
                      "and 128 inputs (PEM, one worker: 0.70 s per step for 1 601 columns)"),
-    "mc_harmonic": (0.49e-9, "s", "Monte Carlo sample synthesis per input, harmonic and step "
-                    "(10 ms per step for 200 samples, 128 inputs, 4 x 200 harmonics)"),
+    "mc_harmonic": (0.29e-9, "s", "Monte Carlo sample synthesis per input, harmonic and step "
+                    "(3 ms per step for 100 samples, 128 inputs, 4 x 200 harmonics, evaluated "
+                    "at the 32 distinct wheel positions)"),
     "peak_level": (0.19e-6, "s", "expected maxima and the file (PEM), per level, response "
                    "element and time (241 levels; 4 min for the default case)"),
     "eigen": (800.0, "s", "system-mode eigensolution of the default FE model to 300 Hz"),

@@ -90,9 +90,9 @@ def run(case, cache=None, saved=None) -> Run:
     case's TOML text and of its profile file, if any), with its wall time, peak memory,
     warnings and the code that made it (:func:`code_identity`) as attributes, and a later
     call with the same case and code reads it back instead of running again (with the
-    warnings it recorded, not said again): a long study that is stopped resumes from the runs it has
-    finished.  A file of another case (a digest collision, an edited file), made by other
-    code, or unreadable is run again and overwritten.
+    warnings it recorded, not said again): a long study that is stopped resumes from the
+    runs it has finished.  A file of another case (a digest collision, an edited file),
+    made by other code, or unreadable is run again and overwritten.
 
     Parameters
     ----------
@@ -135,6 +135,19 @@ def run(case, cache=None, saved=None) -> Run:
                          "study_warnings": "\n".join(said), "study_code": code})
         write_netcdf(ds, path, overwrite=True)
     return Run(m.result, m.wall_time, m.peak_memory, said)
+
+
+def saved_folder(full: bool, saved=None):
+    """The folder of saved runs a study uses: ``saved``, else :data:`SAVED` for a full
+    run and none for a small default."""
+    return saved if saved is not None or not full else SAVED
+
+
+def read_back(runs) -> str:
+    """"label: history" of each (label, Run) read back from a saved run, "; "-joined, or
+    "none"."""
+    return "; ".join(f"{label}: {r.result.attrs.get('history', 'no history')}"
+                     for label, r in runs if r.read_from is not None) or "none"
 
 
 def _read_saved(path: Path, text: str, code: str) -> Run | None:

@@ -81,9 +81,8 @@ def main(full: bool = False, outdir=None, overrides=None, counts=None, grids=Non
     base = _study.load(full, SMALL, _study.PAPER_PEM, overrides)
     out = _study.folder("frequency_count", outdir)
     cache = _study.CACHE
-    if saved is None and full:
-        saved = _study.SAVED
-    read_back = []
+    saved = _study.saved_folder(full, saved)
+    made = []                                      # (label, Run) of every run
 
     def grid_case(g, n):
         return base.replace({"irregularity.grid": g, "irregularity.n_wavenumbers": int(n),
@@ -91,8 +90,7 @@ def main(full: bool = False, outdir=None, overrides=None, counts=None, grids=Non
 
     def timed(g, n):
         r = _study.run(grid_case(g, n), cache, saved)
-        if r.read_from is not None:
-            read_back.append(f"{g}, {n}: {r.result.attrs.get('history', 'no history')}")
+        made.append((f"{g}, {n}", r))
         return r
 
     ref = timed(ref_grid, ref_n)
@@ -142,7 +140,7 @@ def main(full: bool = False, outdir=None, overrides=None, counts=None, grids=Non
         "recommended": (f"{best[1]}, {best[0]} wavenumbers" if best else
                         "none of the grids run reaches the tolerance"),
         "not_run": "; ".join(refused) or "none",
-        "read_back": "; ".join(read_back) or "none"})
+        "read_back": _study.read_back(made)})
     files = [_study.write_dataset(ds, out / "frequency_count.nc", base)]
     if _study.plots_module() is not None:
         files.append(_figure(out, ds, tol, full))

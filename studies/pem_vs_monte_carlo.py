@@ -159,15 +159,12 @@ def main(full: bool = False, outdir=None, overrides=None, n_samples=None, tol: f
     base = _study.load(full, SMALL, _study.PAPER_PEM, overrides)
     out = _study.folder("pem_vs_monte_carlo", outdir)
     cache = _study.CACHE
-    if saved is None and full:
-        saved = _study.SAVED
+    saved = _study.saved_folder(full, saved)
     pem = _study.run(base.replace({"analysis.method": "pem"}), cache, saved)
     mcs = [_study.run(base.replace({"analysis.method": "monte_carlo",
                                     "analysis.n_samples": int(n)}), cache, saved) for n in ns]
-    read_back = [f"{what}: {r.result.attrs.get('history', 'no history')}"
-                 for what, r in [("PEM", pem)] + [(f"Monte Carlo, N = {n}", m)
-                                                  for n, m in zip(ns, mcs)]
-                 if r.read_from is not None]
+    read_back = _study.read_back([("PEM", pem)] + [(f"Monte Carlo, N = {n}", m)
+                                                   for n, m in zip(ns, mcs)])
     names = _study.random_responses(pem.result, exclude=NOT_COMPARABLE)
     err = np.full((len(names), len(ns)), np.nan)
     rmax, rmed = err.copy(), err.copy()
@@ -202,7 +199,7 @@ def main(full: bool = False, outdir=None, overrides=None, n_samples=None, tol: f
         "scatter_constant": c, "fitted_slope": slope,
         "wall_time_at_n_needed": t_need, "cost_model": cost_model,
         "cost_ratio": t_need / pem.wall_time,
-        "read_back": "; ".join(read_back) or "none",
+        "read_back": read_back,
         "compared": "responses whose sigma rises above the round-off floor; "
                     "derailment_coefficient not compared: PEM's sigma is linearised about the "
                    "static wheel load, Monte Carlo's is that of Q_j/P_j per sample"})

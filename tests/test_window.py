@@ -42,6 +42,19 @@ def _ranges(monkeypatch) -> list:
     return seen
 
 
+def _assert_near(got, want, bounds) -> None:
+    """Each sum ``kind`` of every response in ``got`` within ``bound`` of its max in
+    ``want``; the lateral girder and car-body means, 0 by symmetry (round-off in both
+    runs), are left out."""
+    zero = ("girder_disp_y", "girder_acc_y", "carbody_acc_y")
+    for kind, bound in bounds:
+        for name, ref in getattr(want, kind).items():
+            if kind == "mean" and name in zero:
+                continue
+            diff = np.abs(getattr(got, kind)[name] - ref).max()
+            assert diff <= bound * np.abs(ref).max(), (kind, name)
+
+
 def test_structure_positions_and_the_sorted_half_bases():
     """Every coordinate of an unreduced structure has a position on the line; the mirror
     halves list their coordinates in ascending position, and a half coordinate's position
@@ -125,13 +138,7 @@ def test_the_windowed_pem_equals_the_whole_structure(monkeypatch):
     windowed = pseudo_moments(random_setup(load_case(overrides={**PEM,
                                                                 "analysis.window_m": REACH})))
     assert seen and all(hi - lo < n for lo, hi, n in seen)
-    zero = ("girder_disp_y", "girder_acc_y", "carbody_acc_y")
-    for kind, bound in (("var", 2e-5), ("var_dot", 2e-4), ("mean", 1e-5)):
-        for name, want in getattr(whole, kind).items():
-            if kind == "mean" and name in zero:
-                continue
-            got = getattr(windowed, kind)[name]
-            assert np.abs(got - want).max() <= bound * np.abs(want).max(), (kind, name)
+    _assert_near(windowed, whole, (("var", 2e-5), ("var_dot", 2e-4), ("mean", 1e-5)))
     assert any(np.abs(windowed.var[n] - v).max() > 0 for n, v in whole.var.items())
 
 
@@ -151,13 +158,8 @@ def test_the_windowed_monte_carlo_equals_the_whole_structure(monkeypatch):
     windowed = sample_moments(random_setup(load_case(overrides={**mc,
                                                                 "analysis.window_m": REACH})), 8)
     assert seen and all(hi - lo < n for lo, hi, n in seen)
-    zero = ("girder_disp_y", "girder_acc_y", "carbody_acc_y")
-    for kind, bound in (("s1", 1e-4), ("s2", 1e-4), ("sample_max", 1e-4), ("mean", 1e-5)):
-        for name, want in getattr(whole, kind).items():
-            if kind == "mean" and name in zero:
-                continue
-            got = getattr(windowed, kind)[name]
-            assert np.abs(got - want).max() <= bound * np.abs(want).max(), (kind, name)
+    _assert_near(windowed, whole, (("s1", 1e-4), ("s2", 1e-4), ("sample_max", 1e-4),
+                                   ("mean", 1e-5)))
     assert any(np.abs(windowed.s2[n] - v).max() > 0 for n, v in whole.s2.items())
 
 

@@ -328,12 +328,12 @@ def sample_moments(rsr: RandomSetup, n_samples: int, errors: str = "raise",
                       run.dt, run.n_steps, run.scheme, rec, progress=prog)
             return
         # each sample as its symmetric part (with the mean) on one half of the structure
-        # and its antisymmetric part on the other, stepped in turn and added per record
+        # and its antisymmetric part on the other, stepped in turn and added per record;
+        # the symmetric half carries the mean alone when no component is symmetric
         sym, anti = parts
-        if sym or not anti or not N:
-            e_sym = Excitation(gamma, _sample_irregularity(rsr, samples, True, sym), 1)
-        else:                        # no symmetric component: the mean alone there
-            e_sym = Excitation(gamma[:1], _sample_irregularity(rsr, [], True), 1)
+        on_sym = samples if sym else []
+        e_sym = Excitation(gamma[:len(on_sym) + 1],
+                           _sample_irregularity(rsr, on_sym, True, sym), 1)
         rs_sym = on_half(run, e_sym)
         if not N or not anti:        # the mean alone, or no antisymmetric component
             integrate(rs_sym.model, e_sym, run.dt, run.n_steps, run.scheme,

@@ -43,16 +43,6 @@ def _internal(Kp, Ki, Kx, wu, u, Cp, Ci, Cx, wv, v, out):  # pragma: no cover
 
 
 @numba.njit(cache=True, nogil=True)
-def _predict_rows(u, v, a, p, c_uv, c_ua, c_va):  # pragma: no cover
-    """Row p of the Newmark predictors in place (as :func:`_predict`)."""
-    for c in range(u.shape[1]):
-        ai = a[p, c]
-        vi = v[p, c]
-        u[p, c] += c_uv * vi + c_ua * ai
-        v[p, c] = vi + c_va * ai
-
-
-@numba.njit(cache=True, nogil=True)
 def _predict_internal(Kp, Ki, Kx, Cp, Ci, Cx, u, v, a, c_uv, c_ua, c_va,
                       out):  # pragma: no cover
     """u, v ← the predictors, out = −(K u + C v) of the predicted states, in one sweep.
@@ -69,7 +59,7 @@ def _predict_internal(Kp, Ki, Kx, Cp, Ci, Cx, u, v, a, c_uv, c_ua, c_va,
         for q in range(Cp[i], Cp[i + 1]):
             last = max(last, Ci[q])
         while done <= last:
-            _predict_rows(u, v, a, done, c_uv, c_ua, c_va)
+            _predict(u[done], v[done], a[done], c_uv, c_ua, c_va)
             done += 1
         for c in range(k):
             acc[c] = 0.0
@@ -86,7 +76,7 @@ def _predict_internal(Kp, Ki, Kx, Cp, Ci, Cx, u, v, a, c_uv, c_ua, c_va,
         for c in range(k):
             out[i, c] = acc[c]
     while done < n:
-        _predict_rows(u, v, a, done, c_uv, c_ua, c_va)
+        _predict(u[done], v[done], a[done], c_uv, c_ua, c_va)
         done += 1
 
 

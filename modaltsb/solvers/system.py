@@ -477,12 +477,16 @@ def vehicle_operator(model: CoupledModel) -> VehicleOperator | None:
     blocks = []
     for j, (rname, qname) in enumerate(zip(_RAIL_ROWS, _VEHICLE_ROWS)):
         w = w_r if j < 4 else w_v
-        Ar = getattr(model, rname).reshape(n_b, w_r, n_b, w)
-        Aq = getattr(model, qname).reshape(n_b, w_v, n_b, w)
-        b = np.arange(n_b)
-        blocks.append(np.ascontiguousarray(
-            np.concatenate([Ar[b, :, b], Aq[b, :, b]], axis=1)))
+        blocks.append(np.ascontiguousarray(np.concatenate(
+            [_car_diagonal(getattr(model, rname), n_b, w_r, w),
+             _car_diagonal(getattr(model, qname), n_b, w_v, w)], axis=1)))
     return VehicleOperator(tuple(blocks), n_b, w_r, w_v)
+
+
+def _car_diagonal(A: np.ndarray, n_b: int, w_i: int, w_j: int) -> np.ndarray:
+    """The diagonal blocks (n_b, w_i, w_j) of A (n_b w_i × n_b w_j), car by car."""
+    b = np.arange(n_b)
+    return np.ascontiguousarray(A.reshape(n_b, w_i, n_b, w_j)[b, :, b])
 
 
 def rail_force(model, gamma, u_v, v_v, a_v, r, r_dot, r_ddot, re_dot):
@@ -783,25 +787,20 @@ def small_ops(model: CoupledModel, cm: float, cc: float, ck: float,
 
 def _car_blocks(model, Y, S_v, SvW) -> tuple | None:
     """(Y, S_v⁻¹, S_v⁻¹ W) by the cars of ``model.vehicle_blocks``
-    (:attr:`SmallOps.cars`), or None when the train has no equal car blocks or a matrix
-    has an entry outside them."""
+    (:attr:`SmallOps.cars`), or None when the train has no equal car blocks.
+
+    The cars are the blocks that the vehicle matrices themselves couple
+    (:func:`vehicle_operator`), so Y, S_v and W, sums of those matrices, have no entry
+    outside them, and neither has S_v⁻¹ W."""
     op = model.vehicle_blocks if model.n_v else None
     if op is None:
         return None
     n_b, w_r, w_v = op.n_b, op.w_r, op.w_v
-    b = np.arange(n_b)
-    Yb = Y.reshape(n_b, w_r, n_b, w_v)
-    Sb = S_v.reshape(n_b, w_v, n_b, w_v)
-    Wb = SvW.reshape(n_b, w_v, 3, n_b, w_r)
-    off = np.ones((n_b, n_b), bool)
-    off[b, b] = False
-    if (np.any(np.where(off[:, None, :, None], Yb, 0.0))
-            or np.any(np.where(off[:, None, :, None], Sb, 0.0))
-            or np.any(np.where(off[:, None, None, :, None], Wb, 0.0))):
-        return None
-    Sinv = np.linalg.inv(np.ascontiguousarray(Sb[b, :, b]))
-    return (np.ascontiguousarray(Yb[b, :, b]), Sinv,
-            np.ascontiguousarray(Wb[b, :, :, b].reshape(n_b, w_v, 3 * w_r)))
+    W3 = SvW.reshape(n_b * w_v, 3, n_b * w_r)                 # the B, B', B'' parts
+    Wb = np.stack([_car_diagonal(W3[:, d], n_b, w_v, w_r) for d in range(3)], axis=2)
+    return (_car_diagonal(Y, n_b, w_r, w_v),
+            np.linalg.inv(_car_diagonal(S_v, n_b, w_v, w_v)),
+            Wb.reshape(n_b, w_v, 3 * w_r))
 
 
 def lu_solve(lu, b: np.ndarray) -> np.ndarray:

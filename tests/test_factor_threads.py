@@ -215,6 +215,95 @@ def test_staged_solves_equal_two_full_solves():
         assert np.abs(second.read(rows) - p_ref).max() <= 1e-13 * np.abs(p_ref).max()
 
 
+def test_the_fused_step_equals_the_separate_passes_bit_for_bit():
+    """A step whose internal force is written straight into the staged solve's buffer
+    (Factor.begin, predict_internal(into=), add_rows, forward) and whose correctors ride
+    on the solution's write (finish(correct=)) gives the predictors, the contact rows, the
+    solution and the corrected states of the separate passes (predict_internal, spread_add,
+    start, read, finish, correct_in_place) bit for bit, with its finite-check sum; on the
+    whole S and a half (several chunks of columns, the last one short)."""
+    import modaltsb.solvers.deterministic as det
+    from modaltsb.case import load_case
+    from modaltsb.solvers import triangular
+    from modaltsb.solvers.products import correct_in_place, predict_internal
+
+    from cases import ONE_SPAN
+    rs = det.setup(load_case(overrides={**ONE_SPAN, "reduction.method": "none",
+                                        "analysis.duration": 0.3}))
+    model = rs.model
+    rng = np.random.default_rng(12)
+    k = 2 * triangular.CHUNK + 5
+    c_pred, c_u, c_v = (0.3, 0.02, 0.5), 0.25, 0.5
+    for m in (model, model.mirror.half(model, -1)):
+        K, C = sp.csr_matrix(m.K_s), sp.csr_matrix(m.C_s)
+        f = factorize((m.M_s + 2e-4 * m.C_s + 1e-7 * m.K_s).tocsr())
+        rows = m.contact(0.17)
+        u, v, a = (rng.standard_normal((m.n_s, k)) for _ in range(3))
+        F, mu = (rng.standard_normal((rows.n_r, k)) for _ in range(2))
+        u1, v1 = u.copy(), v.copy()
+        g = predict_internal(K, C, u1, v1, a, *c_pred)
+        up, vp = u1.copy(), v1.copy()
+        rows.spread_add(F, g)
+        staged = f.start(g)
+        p1 = staged.read(rows)
+        x1 = staged.finish(rows, mu)
+        correct_in_place(u1, v1, x1, c_u, c_v)
+        u2, v2 = u.copy(), v.copy()
+        into = f.begin(k)
+        assert f.begin(4) is None and f.begin(k, complex) is None
+        assert predict_internal(K, C, u2, v2, a, *c_pred, into=into.target()) is None
+        assert np.array_equal(u2, up) and np.array_equal(v2, vp)        # the predictors
+        into.add_rows(*rows.spread_rows(F))
+        with pytest.raises(RuntimeError, match="out of order"):
+            into.read(rows)                                    # forward first
+        p2 = into.forward().read(rows)
+        x2 = into.finish(rows, mu, np.empty_like(u), (u2, v2, c_u, c_v))
+        assert np.array_equal(p2, p1) and np.array_equal(x2, x1)
+        assert np.array_equal(u2, u1) and np.array_equal(v2, v1)        # the correctors
+        assert abs(into.total - x1.sum()) <= 1e-12 * np.abs(x1).sum()
+        with pytest.raises(RuntimeError, match="begin"):
+            into.target()                                      # filled once, before forward
+        # dense K and C take the NumPy form of the same layout
+        rows_in, w = f.begin(k).target()
+        predict_internal(K, C, u.copy(), v.copy(), a, *c_pred, into=(rows_in, w))
+        w_ref = w.copy()
+        w[...] = np.nan
+        predict_internal(K.toarray(), C.toarray(), u.copy(), v.copy(), a, *c_pred,
+                         into=(rows_in, w))
+        assert np.abs(w - w_ref).max() <= 1e-12 * np.abs(w_ref).max()
+
+
+def test_a_fused_step_whose_solution_turns_non_finite_stops_with_step_and_time(
+        monkeypatch):
+    """The fused step checks the structural acceleration by the sum its solution's write
+    leaves: a NaN put into that solution only (not into the vehicle's) at the 5th step of
+    a many-column PEM run stops it with the step and the time."""
+    from modaltsb.case import load_case
+    from modaltsb.solvers import triangular
+    from modaltsb.solvers.pem import run_pem
+
+    from cases import ONE_SPAN
+    calls = []
+    original = triangular._backward_correct
+
+    def poisoned(Up, Ui, Ux, dinv, q_out, w, *rest):
+        calls.append(1)
+        if len(calls) == 5:
+            w[0, w.shape[1] // 2, 1] = np.nan
+        return original(Up, Ui, Ux, dinv, q_out, w, *rest)
+
+    monkeypatch.setattr(triangular, "_backward_correct", poisoned)
+    case = load_case(overrides={**ONE_SPAN, "reduction.method": "none",
+                                "analysis.method": "pem", "analysis.workers": 1,
+                                "irregularity.components": ["vertical"],
+                                "irregularity.n_wavenumbers": 12,
+                                "irregularity.grid": "log_wavelength",
+                                "analysis.duration": 0.05})
+    with pytest.raises(SolverError, match=r"non-finite state at step 5, t = 0\.00500 s"):
+        run_pem(case)
+    assert len(calls) == 5                  # the fused step ran, and stopped at once
+
+
 def test_newmark_updates_in_one_pass_equal_the_axpy_form():
     """The compiled predictors (u + c_uv v + c_ua a, v + c_va a) and correctors (u + c_u a,
     v + c_v a) equal the NumPy expressions for real and complex C-ordered states and for

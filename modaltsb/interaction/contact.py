@@ -216,13 +216,31 @@ class ContactRows:
         if self.dense is not None or F.ndim != 2 or F.shape[1] <= 4:
             out += scale * self.spread(F)                 # few columns: bincount rows
             return out
+        touched, values = self.spread_rows(F, scale)
+        out[touched] += values
+        return out
+
+    def spread_rows(self, F: np.ndarray, scale: float = 1.0) -> tuple:
+        """scale · Bᵀ F on the coordinates the rows read only (sparse rows).
+
+        Parameters
+        ----------
+        F : ndarray (n_r, n_col)
+            Force at each input along its row [N].
+        scale : float
+            Factor on Bᵀ F.
+
+        Returns
+        -------
+        tuple
+            (coordinates (t,) ascending and distinct, values (t, n_col)).
+        """
         n_r, k = self.cols.shape
         touched, row = np.unique(self.cols.reshape(-1), return_inverse=True)
         Bt = sp.csr_matrix((scale * self.vals[0].reshape(-1),
                             (row.reshape(-1), np.repeat(np.arange(n_r), k))),
                            shape=(len(touched), n_r))      # Bᵀ on the touched rows
-        out[touched] += Bt @ F
-        return out
+        return touched, Bt @ F
 
     def window(self, lo: int, n: int) -> "ContactRows":
         """The rows on the coordinates lo … lo + n − 1 only (an active window,

@@ -65,6 +65,7 @@ from modaltsb.solvers.system import (
     total_inputs,
     vehicle_terms,
 )
+from modaltsb.solvers.triangular import StagedSolve
 from modaltsb.solvers.window import ActiveWindow, embed
 from modaltsb.threads import blas_threads
 
@@ -86,19 +87,24 @@ def _rho_inputs(model, rows, u_s, v_s, a_s, r_irr, rd_irr, rdd_irr):
 
 
 def _residual(model, rows, gamma, irr, wu, wv, wa, u_s, v_s, a_s, u_v, v_v, a_v,
-              predict=None):
+              predict=None, into=None):
     """g = F − (wa M a + wv C v + wu K u) of the coupled system, by blocks.
 
     wu, wv, wa weight the structural/vehicle products; the inputs' kinematics follow the
     weighted states (the convective terms belong to the operators).  With ``predict`` =
     (c_uv, c_ua, c_va) (Newmark in place, wu = wv = 1), u_s and v_s are the last step's
     states and become the structural predictors first, in the sweep of K u + C v
-    (:func:`~modaltsb.solvers.products.predict_internal`)."""
+    (:func:`~modaltsb.solvers.products.predict_internal`).  With ``into`` (a staged solve
+    from :meth:`~modaltsb.solvers.factor.Factor.begin`; ``predict`` given, wa = 0) g_s is
+    written into its buffer and returned as that staged solve."""
     r_irr, rd_irr, rdd_irr = irr
     v = model.speed
     g_s = None
     if predict is not None:
-        g_s = predict_internal(model.K_s, model.C_s, u_s, v_s, a_s, *predict)
+        g_s = predict_internal(model.K_s, model.C_s, u_s, v_s, a_s, *predict,
+                               into=None if into is None else into.target())
+        if into is not None:
+            g_s = into
     if rows is not None:
         n_r = model.n_r
         Pu = rows.read(u_s)                                 # B u, B' u, B'' u
@@ -116,7 +122,10 @@ def _residual(model, rows, gamma, irr, wu, wv, wa, u_s, v_s, a_s, u_v, v_v, a_v,
     if model.n_s:
         if g_s is None:
             g_s = internal_force(model.K_s, model.C_s, wu, u_s, wv, v_s)
-        rows.spread_add(F_r, g_s)
+        if into is not None:
+            into.add_rows(*rows.spread_rows(F_r))
+        else:
+            rows.spread_add(F_r, g_s)
         if wa:
             g_s -= wa * spmm(model.M_s, a_s)
     else:
@@ -125,9 +134,12 @@ def _residual(model, rows, gamma, irr, wu, wv, wa, u_s, v_s, a_s, u_v, v_v, a_v,
 
 
 def _eliminate(model, rows, comp: Compliance | None, S_s_lu, ops: SmallOps, g_s, g_v,
-               out=None):
+               out=None, correct=None):
     """Solve (cm M + cc C + ck K) [x_s; x_v] = [g_s; g_v] of the coupled system (g_s is
-    overwritten; x_s is written to ``out`` when given).
+    overwritten; x_s is written to ``out`` when given).  g_s may be a staged solve filled
+    by :func:`_residual` (``into``); then ``correct`` = (u, v, c_u, c_v) applies the
+    Newmark correctors with x_s in the same pass
+    (:meth:`~modaltsb.solvers.triangular.StagedSolve.finish`).
 
     With μ = X p + Y a_v (n_r unknowns), p = p0 − G μ and a_v = S_v⁻¹ (g_v − W p):
     (I + X G − Y S_v⁻¹ W G) μ = X p0 + Y S_v⁻¹ (g_v − W p0)."""
@@ -142,10 +154,14 @@ def _eliminate(model, rows, comp: Compliance | None, S_s_lu, ops: SmallOps, g_s,
     else:
         Z = S_s_lu.solve(_dense(rows.B.T))
         G = np.asarray(rows.read(Z))
-    staged = None if comp is None or rows.cols is None else S_s_lu.start(g_s)
+    if isinstance(g_s, StagedSolve):                 # filled in the factor's row order
+        staged = g_s.forward()
+    else:
+        correct = None
+        staged = None if comp is None or rows.cols is None else S_s_lu.start(g_s)
     if staged is not None:           # S⁻¹ g at the contact rows only, then S⁻¹ (g − Bᵀ μ)
         mu, x_v = contact_solve(model, ops, G, staged.read(rows), g_v)
-        return staged.finish(rows, mu, out), x_v
+        return staged.finish(rows, mu, out, correct), x_v
     x0 = S_s_lu.solve(g_s)
     p0 = rows.read(x0)
     mu, x_v = contact_solve(model, ops, G, p0, g_v)
@@ -331,6 +347,9 @@ def _steps(model, excitation, dt, n_steps, scheme, record, record_every, progres
     if in_place and win is None:     # (the window's states are C-ordered copies already)
         u_s, v_s = np.array(u_s, dtype, order="C"), np.array(v_s, dtype, order="C")
     c_uv, c_ua, c_va = predictor_coefficients(dt, scheme)
+    c_u, c_v = beta * dt * dt, gamma_n * dt
+    # the fused step (Newmark in place on a sparse structure with its cached compliance)
+    fused = in_place and comp is not None and am == 0 and not ops.uncoupled
     steps = np.arange(1, n_steps + 1)
     stream = model.contacts(steps * dt - af * dt)            # rows at t_{n+1-α_f}
     kept = steps[steps % record_every == 0]
@@ -353,21 +372,28 @@ def _steps(model, excitation, dt, n_steps, scheme, record, record_every, progres
         else:
             up_s, vp_s, uw_s, vw_s = predict(u_w, v_w, a_w, dt, scheme)
         up_v, vp_v, uw_v, vw_v = predict(u_v, v_v, a_v, dt, scheme)
+        # many real columns: the internal force goes straight into the staged solve's
+        # buffer, and the correctors ride on the solution's write
+        into = (S_lu.begin(n_col, dtype) if fused and rows_w.cols is not None else None)
         g_s, g_v = _residual(model_w, rows_w, gam, irr, 1.0, 1.0, am, uw_s, vw_s, a_w, uw_v,
-                             vw_v, a_v, pred)
+                             vw_v, a_v, pred, into)
         # in the window the new acceleration overwrites a (the predictors and the residual
         # have read it)
         a1_s, a1_v = _eliminate(model_w, rows_w, comp, S_lu, ops, g_s, g_v,
-                                None if win is None else a_w)
-        if in_place:
-            correct_in_place(up_s, vp_s, a1_s, beta * dt * dt, gamma_n * dt)
-        else:
-            u_s, v_s = up_s + beta * dt * dt * a1_s, vp_s + gamma_n * dt * a1_s
-        u_v, v_v = up_v + beta * dt * dt * a1_v, vp_v + gamma_n * dt * a1_v
+                                None if win is None else a_w,
+                                None if into is None else (up_s, vp_s, c_u, c_v))
+        if into is None and in_place:
+            correct_in_place(up_s, vp_s, a1_s, c_u, c_v)
+        elif into is None:
+            u_s, v_s = up_s + c_u * a1_s, vp_s + c_v * a1_s
+        u_v, v_v = up_v + c_u * a1_v, vp_v + c_v * a1_v
         if win is None:
             a_s = a1_s
         a_v = a1_v
-        check_finite(model, n, t1, a1_s, a_v)
+        # the fused step summed a1_s as it wrote it: the whole check only when that sum is
+        # not finite
+        finite_sum = into is not None and np.isfinite(into.total)
+        check_finite(model, n, t1, *((a_v,) if finite_sum else (a1_s, a_v)))
         if comp is not None and n % 200 == 0:
             comp.forget(model.positions(t1).min() - 2.0)
         if progress is not None:

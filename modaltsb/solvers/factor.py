@@ -55,8 +55,29 @@ class Factor:
         Order of A.
     """
 
-    def __init__(self, kind: str, n: int, solve_real, start=None) -> None:
+    def __init__(self, kind: str, n: int, solve_real, start=None, begin=None) -> None:
         self.kind, self.n, self._solve_real, self._start = kind, n, solve_real, start
+        self._begin = begin
+
+    def begin(self, k: int, dtype=np.float64):
+        """A staged solve for k real columns that the caller fills
+        (:meth:`~modaltsb.solvers.triangular.TriangularFactor.begin`), or None where
+        :meth:`start` would give none.
+
+        Parameters
+        ----------
+        k : int
+            Number of columns.
+        dtype : numpy dtype
+            The columns' dtype (only float64 has staged solves).
+
+        Returns
+        -------
+        StagedSolve or None
+        """
+        if self._begin is None or k < MANY_COLUMNS or np.dtype(dtype) != np.float64:
+            return None
+        return self._begin(k)
 
     def start(self, b: np.ndarray):
         """The staged solves of a step (:class:`~modaltsb.solvers.triangular.StagedSolve`)
@@ -129,6 +150,10 @@ def _cholesky(A: sp.spmatrix) -> Factor | None:
         f = compiled()
         return None if f is None else f.start(b)
 
+    def begin(k: int):
+        f = compiled()
+        return None if f is None else f.begin(k)
+
     def solve(b: np.ndarray) -> np.ndarray:
         if b.shape[1] >= MANY_COLUMNS and compiled() is not None:
             return many[0].solve(b)
@@ -139,7 +164,7 @@ def _cholesky(A: sp.spmatrix) -> Factor | None:
             solver.solve(b, x)
         return x
 
-    return Factor("cholesky", n, solve, start)
+    return Factor("cholesky", n, solve, start, begin)
 
 
 def _is_symmetric(A: sp.spmatrix) -> bool:

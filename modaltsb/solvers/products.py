@@ -43,13 +43,18 @@ def _internal(Kp, Ki, Kx, wu, u, Cp, Ci, Cx, wv, v, out):  # pragma: no cover
 
 
 @numba.njit(cache=True, nogil=True)
-def _predict_internal(Kp, Ki, Kx, Cp, Ci, Cx, u, v, a, c_uv, c_ua, c_va,
-                      out):  # pragma: no cover
-    """u, v ← the predictors, out = −(K u + C v) of the predicted states, in one sweep.
+def _predict_internal(Kp, Ki, Kx, Cp, Ci, Cx, u, v, a, c_uv, c_ua, c_va, rows,
+                      w):  # pragma: no cover
+    """u, v ← the predictors, −(K u + C v) of the predicted states into w, in one sweep.
 
     Row p is predicted just before the first row of K or C that reads it, so the rows the
-    product reads are recent in the cache instead of a second pass over the states."""
+    product reads are recent in the cache instead of a second pass over the states.  Row
+    i of the result goes to row ``rows[i]`` of w, held in chunks of columns (n_ch, n, m):
+    columns c0 … c0 + m − 1 in w[c0 // m] (the staged solves' layout,
+    :mod:`modaltsb.solvers.triangular`; padding columns past k are set to 0).  A plain
+    (n, k) result is w of one chunk with rows = 0 … n − 1."""
     n, k = u.shape
+    n_ch, _, m = w.shape
     acc = np.empty(k)
     done = 0                          # rows predicted: 0 … done − 1
     for i in range(n):
@@ -65,23 +70,30 @@ def _predict_internal(Kp, Ki, Kx, Cp, Ci, Cx, u, v, a, c_uv, c_ua, c_va,
             acc[c] = 0.0
         for q in range(Kp[i], Kp[i + 1]):
             j = Ki[q]
-            w = Kx[q]
+            x = Kx[q]
             for c in range(k):
-                acc[c] -= w * u[j, c]
+                acc[c] -= x * u[j, c]
         for q in range(Cp[i], Cp[i + 1]):
             j = Ci[q]
-            w = Cx[q]
+            x = Cx[q]
             for c in range(k):
-                acc[c] -= w * v[j, c]
-        for c in range(k):
-            out[i, c] = acc[c]
+                acc[c] -= x * v[j, c]
+        r = rows[i]
+        for ch in range(n_ch):
+            c0 = ch * m
+            mm = min(m, k - c0)
+            dst = w[ch, r]
+            for c in range(mm):
+                dst[c] = acc[c0 + c]
+            for c in range(mm, m):
+                dst[c] = 0.0
     while done < n:
         _predict(u[done], v[done], a[done], c_uv, c_ua, c_va)
         done += 1
 
 
 def predict_internal(K, C, u: np.ndarray, v: np.ndarray, a: np.ndarray, c_uv: float,
-                     c_ua: float, c_va: float) -> np.ndarray:
+                     c_ua: float, c_va: float, into: tuple | None = None) -> np.ndarray | None:
     """The Newmark predictors in place and then −(K u + C v) of the predicted states.
 
     One compiled sweep for many columns: each row is predicted just before the first row
@@ -97,20 +109,38 @@ def predict_internal(K, C, u: np.ndarray, v: np.ndarray, a: np.ndarray, c_uv: fl
         Displacement, velocity and acceleration; u and v become the predictors.
     c_uv, c_ua, c_va : float
         Predictor coefficients (:func:`modaltsb.solvers.system.predictor_coefficients`).
+    into : tuple, optional
+        (rows, w): write row i of the result into row ``rows[i]`` of w, held in chunks of
+        columns (n_ch, n, m) (a staged solve's buffer,
+        :meth:`modaltsb.solvers.triangular.StagedSolve.target`) instead of a new array.
 
     Returns
     -------
-    ndarray (n, k)
-        −(K u + C v), a new array.
+    ndarray (n, k) or None
+        −(K u + C v), a new array; None with ``into``.
     """
-    if (_fits(K, u) and _fits(C, v) and v.shape == u.shape and a.shape == u.shape
-            and a.dtype == np.float64 and a.flags.c_contiguous):
-        out = np.empty_like(u)
+    fits = (_fits(K, u) and _fits(C, v) and v.shape == u.shape and a.shape == u.shape
+            and a.dtype == np.float64 and a.flags.c_contiguous)
+    if fits:
+        if into is None:
+            out = np.empty_like(u)
+            rows, w = np.arange(u.shape[0]), out.reshape((1,) + out.shape)
+        else:
+            out, (rows, w) = None, into
         _predict_internal(K.indptr, K.indices, K.data, C.indptr, C.indices, C.data, u, v, a,
-                          float(c_uv), float(c_ua), float(c_va), out)
+                          float(c_uv), float(c_ua), float(c_va), rows, w)
         return out
     predict_in_place(u, v, a, c_uv, c_ua, c_va)
-    return internal_force(K, C, 1.0, u, 1.0, v)
+    out = internal_force(K, C, 1.0, u, 1.0, v)
+    if into is None:
+        return out
+    rows, w = into                   # the layout of the compiled kernel, by NumPy
+    m = w.shape[2]
+    for ch in range(w.shape[0]):
+        part = out[:, ch * m:(ch + 1) * m]
+        w[ch, rows, :part.shape[1]] = part
+        w[ch, :, part.shape[1]:] = 0.0
+    return None
 
 
 def _fits(A, x) -> bool:

@@ -181,6 +181,23 @@ class TriangularFactor:
         """
         return StagedSolve(self, b)
 
+    def begin(self, k: int) -> "StagedSolve":
+        """A staged solve whose right-hand sides the caller writes into its buffer
+        (:meth:`StagedSolve.target`, :meth:`StagedSolve.add_rows`) before
+        :meth:`StagedSolve.forward`: no copy of a right-hand-side array into the factor's
+        row order.
+
+        Parameters
+        ----------
+        k : int
+            Number of real columns.
+
+        Returns
+        -------
+        StagedSolve
+        """
+        return StagedSolve(self, None, k)
+
     def solve(self, b: np.ndarray) -> np.ndarray:
         """A⁻¹ b for real b of shape (n, k), C-ordered.
 
@@ -357,32 +374,137 @@ def _backward_staged(Up, Ui, Ux, dinv, q_out, w, x):  # pragma: no cover
         _upper_scatter(Up, Ui, Ux, dinv, q_out, w[ch], ch * m, x)
 
 
+@numba.njit(cache=True, nogil=True)
+def _lower_chunks(Lp, Li, Lx, w):  # pragma: no cover
+    """w[c] ← L⁻¹ w[c] for each chunk c (the right-hand sides already in row order)."""
+    for ch in range(w.shape[0]):
+        _lower(Lp, Li, Lx, w[ch])
+
+
+@numba.njit(cache=True, nogil=True)
+def _add_rows(rows, values, w):  # pragma: no cover
+    """w[:, rows[t]] += values[t] on the chunked layout (n_ch, n, m)."""
+    n_ch, n, m = w.shape
+    k = values.shape[1]
+    for t in range(len(rows)):
+        r = rows[t]
+        for ch in range(n_ch):
+            c0 = ch * m
+            dst = w[ch, r]
+            for c in range(min(m, k - c0)):
+                dst[c] += values[t, c0 + c]
+
+
+@numba.njit(cache=True, nogil=True)
+def _backward_correct(Up, Ui, Ux, dinv, q_out, w, x, u, v, c_u, c_v):  # pragma: no cover
+    """x = P_c U⁻¹ w (w overwritten), u += c_u x and v += c_v x as x is written, row by
+    row; returns the sum of x."""
+    n_ch, n, m = w.shape
+    k = x.shape[1]
+    for ch in range(n_ch):
+        _upper(Up, Ui, Ux, dinv, w[ch])
+    acc = np.zeros(m)                 # partial sums by column: the loop stays vectorised
+    for i in range(n):
+        dst = q_out[i]
+        xr, ur, vr = x[dst], u[dst], v[dst]
+        for ch in range(n_ch):
+            c0 = ch * m
+            src = w[ch, i]
+            for c in range(min(m, k - c0)):
+                y = src[c]
+                xr[c0 + c] = y
+                ur[c0 + c] += c_u * y
+                vr[c0 + c] += c_v * y
+                acc[c] += y
+    return acc.sum()
+
+
 class StagedSolve:
     """The two solves of a step with one factor: S⁻¹ g at the contact rows, then
     S⁻¹ (g − Bᵀ μ) in full (module section "staged solves").
 
-    Made by :meth:`TriangularFactor.start`; the forward substitution of g is done there.
-    It borrows the factor's scratch buffers: one staged solve at a time per factor (the
-    next :meth:`TriangularFactor.start` ends it), :meth:`read` then :meth:`finish`, once.
+    Made by :meth:`TriangularFactor.start`, which does the forward substitution of g, or
+    by :meth:`TriangularFactor.begin`, whose caller writes g into the buffer in the
+    factor's row order (:meth:`target`, :meth:`add_rows`) and then calls :meth:`forward`:
+    the stepper's internal force goes there directly, with no copy of g.  It borrows the
+    factor's scratch buffers: one staged solve at a time per factor (the next start or
+    begin ends it), :meth:`read` then :meth:`finish`, once.
+
+    Parameters
+    ----------
+    f : TriangularFactor
+        The factor.
+    b : ndarray (n, k) or None
+        Right-hand sides, or None for a buffer the caller fills.
+    k : int, optional
+        Number of columns when b is None.
     """
 
-    def __init__(self, f: "TriangularFactor", b: np.ndarray) -> None:
+    def __init__(self, f: "TriangularFactor", b: np.ndarray | None,
+                 k: int | None = None) -> None:
         self.f = f
-        n, k = b.shape
+        k = b.shape[1] if b is not None else int(k)
         if k == 0:
             raise ValueError("StagedSolve needs at least one column")
         n_ch, m = _chunks(k)
         self.k = k
         f._generation += 1
         self._generation = f._generation
+        self.w = f._buffer("w", (n_ch, f.n, m))
+        #: the finite check's sum of the solution when :meth:`finish` corrected the states
+        self.total = None
+        if b is None:                 # the caller fills w (target, add_rows), then forward
+            self._stage = "fill"
+            return
         self._stage = "read"
-        self.w = f._buffer("w", (n_ch, n, m))
         _forward_staged(*f._L, f._q_in, b, self.w)
 
-    def _enter(self, stage: str, after: str) -> None:
+    def target(self) -> tuple[np.ndarray, np.ndarray]:
+        """Where the right-hand sides go: (rows, w) with row i of b in row ``rows[i]`` of
+        w, columns in chunks (n_ch, n, m) (:func:`modaltsb.solvers.products.predict_internal`
+        writes this layout).
+
+        Returns
+        -------
+        tuple of ndarray
+            (rows (n,) int64, w (n_ch, n, m) float64).
+        """
+        if self._generation != self.f._generation or self._stage != "fill":
+            raise RuntimeError("StagedSolve.target: only before forward, on a solve made "
+                               "by TriangularFactor.begin")
+        return self.f._pin, self.w
+
+    def add_rows(self, idx: np.ndarray, values: np.ndarray) -> None:
+        """b[idx] += values on the filled right-hand sides.
+
+        Parameters
+        ----------
+        idx : ndarray of int (r,)
+            Coordinates, distinct.
+        values : ndarray (r, k)
+            What to add (float64).
+        """
+        rows, w = self.target()
+        _add_rows(rows[np.asarray(idx, dtype=np.int64)],
+                  np.ascontiguousarray(values, dtype=float), w)
+
+    def forward(self) -> "StagedSolve":
+        """The forward substitution of the filled right-hand sides; then :meth:`read`.
+
+        Returns
+        -------
+        StagedSolve
+            Itself.
+        """
+        self._enter("fill", "read", "forward")
+        _lower_chunks(*self.f._L, self.w)
+        return self
+
+    def _enter(self, stage: str, after: str, name: str | None = None) -> None:
         if self._generation != self.f._generation or self._stage != stage:
-            raise RuntimeError(f"StagedSolve.{stage}: out of order (read, then finish, "
-                               "once; a later start on the same factor ends this one)")
+            raise RuntimeError(f"StagedSolve.{name or stage}: out of order (begin, fill and "
+                               "forward, or start; then read, then finish, once; a later "
+                               "start or begin on the same factor ends this one)")
         self._stage = after
 
     def read(self, rows) -> np.ndarray:
@@ -408,7 +530,8 @@ class StagedSolve:
         _read_rows(z, f._pos, rows.cols, rows.vals, out)
         return out
 
-    def finish(self, rows, mu: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    def finish(self, rows, mu: np.ndarray, out: np.ndarray | None = None,
+               correct: tuple | None = None) -> np.ndarray:
         """S⁻¹ (g − Bᵀ μ) in full.
 
         Parameters
@@ -419,6 +542,10 @@ class StagedSolve:
             The contact unknowns.
         out : ndarray (n, k), optional
             Where to write the solution (C-ordered float64); a new array by default.
+        correct : tuple, optional
+            (u, v, c_u, c_v): the Newmark correctors u += c_u x, v += c_v x in the same
+            pass as the solution's write (u, v C-ordered float64 of x's shape); the sum
+            of x is then left in :attr:`total` for the finite check.
 
         Returns
         -------
@@ -438,5 +565,14 @@ class StagedSolve:
         if x.shape != (f.n, self.k) or x.dtype != np.float64 or not x.flags.c_contiguous:
             raise ValueError(f"StagedSolve.finish: out must be C-ordered float64 of shape "
                              f"{(f.n, self.k)}")
-        _backward_staged(*f._U, f._dinv, f._q_out, self.w, x)
+        if correct is None:
+            _backward_staged(*f._U, f._dinv, f._q_out, self.w, x)
+            return x
+        u, v, c_u, c_v = correct
+        for y in (u, v):
+            if y.shape != x.shape or y.dtype != np.float64 or not y.flags.c_contiguous:
+                raise ValueError("StagedSolve.finish: u and v must be C-ordered float64 of "
+                                 f"shape {x.shape}")
+        self.total = _backward_correct(*f._U, f._dinv, f._q_out, self.w, x, u, v,
+                                       float(c_u), float(c_v))
         return x

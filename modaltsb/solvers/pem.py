@@ -45,7 +45,7 @@ from modaltsb.solvers.random_common import (
     check_psd_names,
     check_random_limits,
     columns_per_block,
-    expected_maximum,
+    expected_maxima,
     grid_coords,
     grid_variables,
     mean_dataset,
@@ -465,9 +465,12 @@ def run_pem(case: Case, cache: MutableMapping | None = None,
         stats["derailment_coefficient"] = ((ds.derailment_coefficient.values,)
                                            + ratio_moments(pm.t, pm.mean[x], pm.mean[y],
                                                            pm.pair))
+    # the expected maxima of all the responses, shared out among the run's workers
+    peaks = expected_maxima(pm.t, {name: (mean, v, vd, cr.real, cr.imag)
+                                   for name, (mean, v, vd, cr) in stats.items()},
+                            method, resolve_workers(case.analysis.workers))
     for name, (mean, v, vd, cr) in stats.items():
-        peak = expected_maximum(pm.t, mean, v, vd, cr.real, cr.imag, method)
-        add_statistics(ds, name, np.sqrt(v), k, peak, peak_attrs,
+        add_statistics(ds, name, np.sqrt(v), k, peaks[name], peak_attrs,
                        DERIVED[name][1] if name in DERIVED else "")
     every = case.output.psd_every
     for name in psd_names:

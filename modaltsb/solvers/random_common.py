@@ -61,6 +61,7 @@ __all__ = [
     "DERIVED",
     "PEAK_METHODS",
     "expected_maximum",
+    "expected_maxima",
     "squared_unit",
     "RATIO_PAIR",
     "PairSums",
@@ -414,6 +415,54 @@ def expected_maximum(t, mean, var, var_dot, cov, lambda1, method: str = "vanmarc
         out[e0:e0 + chunk] = _expected_maximum(t, *(x[e0:e0 + chunk] for x in flat),
                                                method, n_levels, max_level)
     return out.reshape(shape)
+
+
+def expected_maxima(t, stats: dict, method: str = "vanmarcke", workers: int = 1) -> dict:
+    """:func:`expected_maximum` of several responses, their elements shared out among
+    worker processes.
+
+    The elements of a response are independent, so each response's elements are cut into
+    pieces, about two per worker over all the responses together, and the pieces run in
+    forked workers (:func:`~modaltsb.solvers.parallel.map_blocks`, which inherit the
+    arrays without pickling them); each piece gives the numbers that
+    :func:`expected_maximum` gives for its elements.  With one worker the pieces run here,
+    one after another.
+
+    Parameters
+    ----------
+    t : array_like
+        Times [s], shape (n_t,).
+    stats : dict
+        Response name → (mean, var, var_dot, cov, lambda1), each of shape (..., n_t), as
+        :func:`expected_maximum`'s arguments.
+    method : {"vanmarcke", "davenport"}
+        First-passage law.
+    workers : int
+        Worker processes.
+
+    Returns
+    -------
+    dict
+        Response name → E[max_t |y(t)|], shape (...).
+    """
+    from modaltsb.solvers.parallel import map_blocks
+    n_t = len(np.asarray(t))
+    flat = {name: [np.asarray(x, dtype=float).reshape(-1, n_t) for x in arrays]
+            for name, arrays in stats.items()}
+    total = sum(x[0].shape[0] for x in flat.values())
+    per = max(1, -(-total // (2 * max(1, int(workers)))))
+    pieces = [(name, lo, min(lo + per, x[0].shape[0]))
+              for name, x in flat.items() for lo in range(0, x[0].shape[0], per)]
+
+    def piece(i: int, step) -> np.ndarray:
+        name, lo, hi = pieces[i]
+        return expected_maximum(t, *(x[lo:hi] for x in flat[name]), method)
+
+    parts: dict = {name: [] for name in flat}
+    map_blocks(piece, len(pieces), 1, workers,
+               combine=lambda i, peak: parts[pieces[i][0]].append(peak))
+    return {name: (np.concatenate(parts[name]) if parts[name] else np.empty(0)).reshape(
+        np.shape(stats[name][0])[:-1]) for name in flat}
 
 
 #: Elements × times evaluated at once by :func:`expected_maximum`.

@@ -137,7 +137,8 @@ def _pseudo_irregularity(rsr: RandomSetup, cols: np.ndarray, with_mean: bool):
 
 
 def _parity_blocks(rsr: RandomSetup, cols: np.ndarray, B: int) -> tuple[list, list]:
-    """The pseudo columns in blocks of at most B that each keep one mirror parity.
+    """The pseudo columns in blocks of at most B that each keep one mirror parity (each
+    group cut into blocks of even sizes).
 
     On a mirror-symmetric model (:mod:`modaltsb.solvers.mirror`) every component's rail
     map T[:, c] is symmetric (vertical, gauge: +1) or antisymmetric (alignment, cross
@@ -155,20 +156,27 @@ def _parity_blocks(rsr: RandomSetup, cols: np.ndarray, B: int) -> tuple[list, li
     """
     mirror = rsr.run.model.mirror
     if mirror is None or not len(cols):
-        blocks = [cols[s:s + B] for s in range(0, len(cols), B)] or [cols]
+        blocks = _even_blocks(cols, B) or [cols]
         return blocks, [0] * len(blocks)
     of = np.array([mirror.parity(rsr.T[:, c]) for c in cols[:, 0]])
     mean = 1 if rsr.mean_irregularity is None else 0
     order = [mean] + [p for p in (1, -1, 0) if p != mean]
     blocks, parities = [], []
     for p in order:
-        group = cols[of == p]
-        for s in range(0, len(group), B):
-            blocks.append(group[s:s + B])
-            parities.append(p)
+        group = _even_blocks(cols[of == p], B)
+        blocks += group
+        parities += [p] * len(group)
     if parities[0] != mean:          # the mean's block holds another parity's columns
         parities[0] = 0
     return blocks, parities
+
+
+def _even_blocks(cols: np.ndarray, B: int) -> list:
+    """``cols`` cut into the fewest blocks of at most B rows, of sizes that differ by one at
+    most (blocks of 263 and 137 columns would leave a worker idle at the end)."""
+    if not len(cols):
+        return []
+    return np.array_split(cols, -(-len(cols) // B))
 
 
 #: The cross sums of the Q/P pair kept besides each force's own sums (PairSums names).

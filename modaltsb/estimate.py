@@ -68,7 +68,8 @@ COST = {
                     "(3 ms per step for 100 samples, 128 inputs, 4 x 200 harmonics, evaluated "
                     "at the 32 distinct wheel positions)"),
     "peak_level": (0.19e-6, "s", "expected maxima and the file (PEM), per level, response "
-                   "element and time (241 levels; 4 min for the default case)"),
+                   "element and time (241 levels; 4 min for the default case in one "
+                   "process), divided among the workers"),
     "eigen": (800.0, "s", "system-mode eigensolution of the default FE model to 300 Hz"),
     "worker_exponent": (0.83, "1", "speed-up W^0.83 with W workers (2 workers: PEM 1.6, "
                         "Monte Carlo 2.0)"),
@@ -703,8 +704,10 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
                        * case.irregularity.n_wavenumbers * len(case.irregularity.components))
         tp["time steps"] = n_steps * (n_blocks * runs * base_step + n_col * per_col) / speedup
         if method == "pem":
+            # the elements shared out among the workers (random_common.expected_maxima)
             tp["expected maxima"] = (_c("peak_level") * 241
-                                     * _response_elements(case, n_vehicles, n_wheelsets) * n_t)
+                                     * _response_elements(case, n_vehicles, n_wheelsets) * n_t
+                                     / max(1, workers))
     time_s = sum(tp.values())
 
     # memory

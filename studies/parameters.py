@@ -20,8 +20,12 @@ the baseline, the widest bar on top.
     python studies/parameters.py --full     default case, PEM (nine runs)
 
 Small default: one 10 m span on slab track (2.5 m fasteners), one trailer, deterministic,
-40 ms.  ``--full``: the default case by PEM (hours per run on the project's machine
-today).  A plain loop of runs; ``modaltsb.sweep`` takes it over once it has landed.
+40 ms.  ``--full``: the default case by PEM (about 40 min per run on the project's
+machine today).  A loop of runs, not ``modaltsb.sweep``: a sweep is the outer product of
+single keys' values, while each point here scales a group of keys together (the car
+suspension through new vehicle tables).  With ``--full`` every run is saved in
+``docs/results/runs/`` and read back when the study runs again with the same code, so a
+stopped study resumes where it stopped (``_study.run``).
 """
 
 from __future__ import annotations
@@ -116,7 +120,7 @@ def maxima(ds: xr.Dataset) -> dict:
 
 
 def main(full: bool = False, outdir=None, overrides=None, factors=(0.5, 1.5),
-         groups=None) -> xr.Dataset:
+         groups=None, saved=None) -> xr.Dataset:
     """Baseline and each group scaled by each factor; table, tornado figure, dataset.
 
     Parameters
@@ -131,6 +135,9 @@ def main(full: bool = False, outdir=None, overrides=None, factors=(0.5, 1.5),
         Scale factors [1] (default 0.5 and 1.5: ±50 %).
     groups : sequence of str, optional
         Keys of :data:`GROUPS` (default all).
+    saved : path-like, optional
+        Folder of saved runs to write and read back (``_study.run``; default
+        ``_study.SAVED`` for ``full``, none for the small default).
 
     Returns
     -------
@@ -142,14 +149,17 @@ def main(full: bool = False, outdir=None, overrides=None, factors=(0.5, 1.5),
     base = _study.load(full, SMALL, _study.PAPER_PEM, overrides)
     out = _study.folder("parameters", outdir)
     cache = _study.CACHE
-    ref = _study.run(base, cache)
+    saved = _study.saved_folder(full, saved)
+    ref = _study.run(base, cache, saved)
+    made = [("baseline", ref)]
     m0 = maxima(ref.result)
     names = list(m0)
     mx = np.full((len(names), len(groups), len(factors)), np.nan)
     warns = set(ref.warnings)
     for g, group in enumerate(groups):
         for f, factor in enumerate(factors):
-            r = _study.run(scaled(base, group, factor), cache)
+            r = _study.run(scaled(base, group, factor), cache, saved)
+            made.append((f"{group} × {factor:g}", r))
             warns |= set(r.warnings)
             m = maxima(r.result)
             mx[:, g, f] = [m.get(n, np.nan) for n in names]
@@ -166,6 +176,7 @@ def main(full: bool = False, outdir=None, overrides=None, factors=(0.5, 1.5),
                            {"units": "1", "long_name": "scale factor of the group"}),
                 "units": ("response", np.array([ref.result[n].attrs.get("units", "")
                                                 for n in names], dtype=object))})
+    ds.attrs["read_back"] = _study.read_back(made)
     ds.attrs["statistic"] = ("largest over the elements of <name>_max (|mean| + 3 sigma)"
                              if "wheel_force_z_max" in ref.result else
                              "max over time and elements of |y|")
@@ -217,6 +228,9 @@ def _readme(out, ds, full, warns):
          + _study.md_table(heads, rows)),
         ("Figure", "![tornado](tornado.png)"),
         ("Warnings", "\n".join(f"- {w}" for w in warns) or "None.")]
+    if ds.attrs["read_back"] != "none":
+        sections.append(("Saved runs", "Read back from saved runs (their wall time is the "
+                         f"one they were made with): {ds.attrs['read_back']}."))
     return _study.write_readme(
         out, "Parameter sensitivity", __doc__.split("\n\n")[0].replace("\n", " "), full,
         sections, "python studies/parameters.py" + (" --full" if full else ""))

@@ -151,6 +151,20 @@ def test_parameters(tmp_path):
     # softer bearings let the girder deflect more, stiffer ones less
     c = ds.change.sel(response="girder_disp_z", group="bearing stiffness")
     assert float(c.sel(factor=0.5)) > 0 > float(c.sel(factor=1.5))
+    assert ds.attrs["read_back"] == "none"
+
+
+def test_parameters_resume_from_saved_runs(tmp_path):
+    """With a folder of saved runs the study saves its nine runs; run again, it reads all
+    of them back (a stopped study resumes) and gives the same table."""
+    runs = tmp_path / "runs"
+    first = parameters.main(outdir=tmp_path / "a", groups=["bearing stiffness"], saved=runs)
+    assert len(list(runs.glob("*.nc"))) == 3 and first.attrs["read_back"] == "none"
+    again = parameters.main(outdir=tmp_path / "b", groups=["bearing stiffness"], saved=runs)
+    assert all(f"{label}:" in again.attrs["read_back"]
+               for label in ("baseline", "bearing stiffness × 0.5", "bearing stiffness × 1.5"))
+    assert np.array_equal(again.maximum.values, first.maximum.values)
+    assert "Saved runs" in (tmp_path / "b" / "README.md").read_text()
 
 
 def test_scaled_suspension_copies_the_car():

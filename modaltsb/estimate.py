@@ -67,9 +67,9 @@ COST = {
     "mc_harmonic": (0.29e-9, "s", "Monte Carlo sample synthesis per input, harmonic and step "
                     "(3 ms per step for 100 samples, 128 inputs, 4 x 200 harmonics, evaluated "
                     "at the 32 distinct wheel positions)"),
-    "peak_level": (0.19e-6, "s", "expected maxima and the file (PEM), per level, response "
-                   "element and time (241 levels; 4 min for the default case in one "
-                   "process), divided among the workers"),
+    "peak_level": (0.13e-6, "s", "PEM's expected maxima per level, response element and "
+                   "time in one process (24.1 s for 64 elements, 12 057 times and 241 "
+                   "levels), divided among the workers; the dataset and file add seconds"),
     "eigen": (800.0, "s", "system-mode eigensolution of the default FE model to 300 Hz"),
     "worker_exponent": (0.83, "1", "speed-up W^0.83 with W workers (2 workers: PEM 1.6, "
                         "Monte Carlo 2.0)"),

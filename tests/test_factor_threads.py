@@ -187,7 +187,7 @@ def test_staged_solves_equal_two_full_solves():
                                         "analysis.duration": 0.3}))
     model = rs.model
     rng = np.random.default_rng(9)
-    k = 2 * triangular.CHUNK + 5
+    k = 2 * triangular.CHUNK + 7                   # 3 chunks of 88, 88 and 87 columns
     for m in (model, model.mirror.half(model, 1), model.mirror.half(model, -1)):
         S = (m.M_s + 2e-4 * m.C_s + 1e-7 * m.K_s).tocsr()
         f = factorize(S)
@@ -232,7 +232,7 @@ def test_the_fused_step_equals_the_separate_passes_bit_for_bit():
                                         "analysis.duration": 0.3}))
     model = rs.model
     rng = np.random.default_rng(12)
-    k = 2 * triangular.CHUNK + 5
+    k = 2 * triangular.CHUNK + 7                   # 3 chunks of 88, 88 and 87 columns
     c_pred, c_u, c_v = (0.3, 0.02, 0.5), 0.25, 0.5
     for m in (model, model.mirror.half(model, -1)):
         K, C = sp.csr_matrix(m.K_s), sp.csr_matrix(m.C_s)
@@ -271,6 +271,37 @@ def test_the_fused_step_equals_the_separate_passes_bit_for_bit():
         predict_internal(K.toarray(), C.toarray(), u.copy(), v.copy(), a, *c_pred,
                          into=(rows_in, w))
         assert np.abs(w - w_ref).max() <= 1e-12 * np.abs(w_ref).max()
+
+
+def test_the_fused_stepper_writes_the_separate_passes_file_bit_for_bit(monkeypatch):
+    """The stepper's fused path (the window's rows written in place, the correctors in the
+    solution's pass, the finite check by the sum) against the same run with the fused
+    step switched off (Factor.begin gives None): every variable of the two results equal,
+    on a many-column PEM run of both parities with the active window."""
+    from modaltsb.case import load_case
+    from modaltsb.solvers import factor, triangular
+    from modaltsb.solvers.pem import run_pem
+
+    from cases import ONE_SPAN
+    case = load_case(overrides={**ONE_SPAN, "reduction.method": "none",
+                                "analysis.method": "pem", "analysis.workers": 1,
+                                "irregularity.components": ["vertical", "alignment"],
+                                "irregularity.n_wavenumbers": 12,
+                                "irregularity.grid": "log_wavelength",
+                                "analysis.duration": 0.05})
+    calls = []
+    fused_kernel = triangular._backward_correct
+    monkeypatch.setattr(triangular, "_backward_correct",
+                        lambda *a: calls.append(1) or fused_kernel(*a))
+    fused = run_pem(case)
+    assert len(calls) == 2 * 50                  # both halves' blocks took the fused step
+    monkeypatch.setattr(factor.Factor, "begin", lambda self, k, dtype=None: None)
+    separate = run_pem(case)
+    assert len(calls) == 2 * 50
+    assert set(fused.data_vars) == set(separate.data_vars)
+    for name in fused.data_vars:
+        assert np.array_equal(fused[name].values, separate[name].values,
+                              equal_nan=True), name
 
 
 def test_a_fused_step_whose_solution_turns_non_finite_stops_with_step_and_time(

@@ -129,13 +129,13 @@ def test_the_split_deterministic_run_equals_the_whole_one(monkeypatch):
 def test_the_split_pem_equals_the_whole_one(monkeypatch):
     """PEM, four components in blocks of at most 7 columns: blocks keep one parity
     (vertical and gauge +1, alignment and cross level −1, the mean's block +1) and have
-    even sizes, and σ², σ̇², the cross
+    equal sizes, and σ², σ̇², the cross
     sums and the mean of every standard response equal the unsplit run's."""
     rsr = random_setup(load_case(overrides=PEM))
     blocks, parities = _parity_blocks(rsr, np.array([(c, k) for c in range(4)
                                                     for k in range(12)]), 7)
     assert parities[0] == 1 and sorted(set(parities)) == [-1, 1]
-    # 24 columns of each parity in the fewest blocks of at most 7, of even sizes: 4 × 6
+    # 24 columns of each parity in the fewest blocks of at most 7, of equal sizes: 4 × 6
     assert [len(b) for b in blocks] == [6] * 8
     expected = {0: 1, 1: -1, 2: -1, 3: 1}              # COMPONENTS: z_v, y_a, Δh, y_g
     for block, p in zip(blocks, parities):

@@ -87,21 +87,24 @@ def test_combine_folds_in_block_order_and_keeps_nothing():
 
 def test_expected_maxima_in_workers_equal_each_response_alone():
     """expected_maxima cuts the responses' elements into pieces for the workers; every
-    response's expected maxima equal expected_maximum on its elements alone, with one
-    worker and with two (forked), for elements of 0, 1 and 2 dims."""
+    response's expected maxima equal expected_maximum on its elements alone, bit for bit,
+    with one worker, two and more workers than pieces (forked), for elements of 0, 1 and 2
+    dims and a response with no elements; a bad method is refused before any work."""
+    from modaltsb.errors import CaseError
     from modaltsb.solvers.random_common import expected_maxima, expected_maximum
     rng = np.random.default_rng(3)
     t = np.linspace(0.0, 2.0, 801)
     stats = {}
-    for name, shape in (("a", (5,)), ("b", (3, 2)), ("c", ())):
+    for name, shape in (("a", (5,)), ("b", (3, 2)), ("c", ()), ("none", (0,))):
         sig = 1.0 + rng.random(shape + (1,)) * np.exp(-(t - 1.0) ** 2)
         sd = 2 * np.pi * 8.0 * sig
         stats[name] = (rng.standard_normal(shape + (1,)) * np.sin(3 * t), sig ** 2, sd ** 2,
                        0.1 * sig * sd, 0.6 * sig * sd)
-    for workers in (1, 2):
+    for workers in (1, 2, 40):
         got = expected_maxima(t, stats, "vanmarcke", workers)
         assert set(got) == set(stats)
         for name, arrays in stats.items():
             ref = expected_maximum(t, *arrays, "vanmarcke")
-            assert got[name].shape == ref.shape
-            assert np.abs(got[name] - ref).max() <= 1e-13 * np.abs(ref).max()
+            assert got[name].shape == ref.shape and np.array_equal(got[name], ref), name
+    with pytest.raises(CaseError, match="peak_factor"):
+        expected_maxima(t, {"none": stats["none"]}, "rice", 2)

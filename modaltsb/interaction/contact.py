@@ -221,7 +221,8 @@ class ContactRows:
         return out
 
     def spread_rows(self, F: np.ndarray, scale: float = 1.0) -> tuple:
-        """scale · Bᵀ F on the coordinates the rows read only (sparse rows).
+        """scale · Bᵀ F on the coordinates the rows read only (sparse rows; rows held
+        as a dense matrix have no such list: use :meth:`spread`).
 
         Parameters
         ----------
@@ -235,6 +236,8 @@ class ContactRows:
         tuple
             (coordinates (t,) ascending and distinct, values (t, n_col)).
         """
+        if self.dense is not None:
+            raise ValueError("ContactRows.spread_rows: dense rows; use spread")
         n_r, k = self.cols.shape
         touched, row = np.unique(self.cols.reshape(-1), return_inverse=True)
         Bt = sp.csr_matrix((scale * self.vals[0].reshape(-1),

@@ -87,24 +87,27 @@ def _rho_inputs(model, rows, u_s, v_s, a_s, r_irr, rd_irr, rdd_irr):
 
 
 def _residual(model, rows, gamma, irr, wu, wv, wa, u_s, v_s, a_s, u_v, v_v, a_v,
-              predict=None, into=None):
+              predict=None, staged=None):
     """g = F − (wa M a + wv C v + wu K u) of the coupled system, by blocks.
 
     wu, wv, wa weight the structural/vehicle products; the inputs' kinematics follow the
     weighted states (the convective terms belong to the operators).  With ``predict`` =
     (c_uv, c_ua, c_va) (Newmark in place, wu = wv = 1), u_s and v_s are the last step's
     states and become the structural predictors first, in the sweep of K u + C v
-    (:func:`~modaltsb.solvers.products.predict_internal`).  With ``into`` (a staged solve
-    from :meth:`~modaltsb.solvers.factor.Factor.begin`; ``predict`` given, wa = 0) g_s is
-    written into its buffer and returned as that staged solve."""
+    (:func:`~modaltsb.solvers.products.predict_internal`).  With ``staged`` (a staged
+    solve from :meth:`~modaltsb.solvers.factor.Factor.begin`; ``predict`` given, wa = 0)
+    g_s is written into its buffer and returned as that staged solve."""
+    if staged is not None and (predict is None or wa):
+        raise ValueError("_residual: a staged solve is filled by the predictors' sweep only "
+                         "(predict given, wa = 0)")
     r_irr, rd_irr, rdd_irr = irr
     v = model.speed
     g_s = None
     if predict is not None:
         g_s = predict_internal(model.K_s, model.C_s, u_s, v_s, a_s, *predict,
-                               into=None if into is None else into.target())
-        if into is not None:
-            g_s = into
+                               into=None if staged is None else staged.target())
+        if staged is not None:
+            g_s = staged
     if rows is not None:
         n_r = model.n_r
         Pu = rows.read(u_s)                                 # B u, B' u, B'' u
@@ -122,8 +125,8 @@ def _residual(model, rows, gamma, irr, wu, wv, wa, u_s, v_s, a_s, u_v, v_v, a_v,
     if model.n_s:
         if g_s is None:
             g_s = internal_force(model.K_s, model.C_s, wu, u_s, wv, v_s)
-        if into is not None:
-            into.add_rows(*rows.spread_rows(F_r))
+        if staged is not None:
+            staged.add_rows(*rows.spread_rows(F_r))
         else:
             rows.spread_add(F_r, g_s)
         if wa:
@@ -137,7 +140,7 @@ def _eliminate(model, rows, comp: Compliance | None, S_s_lu, ops: SmallOps, g_s,
                out=None, correct=None):
     """Solve (cm M + cc C + ck K) [x_s; x_v] = [g_s; g_v] of the coupled system (g_s is
     overwritten; x_s is written to ``out`` when given).  g_s may be a staged solve filled
-    by :func:`_residual` (``into``); then ``correct`` = (u, v, c_u, c_v) applies the
+    by :func:`_residual` (``staged``); then ``correct`` = (u, v, c_u, c_v) applies the
     Newmark correctors with x_s in the same pass
     (:meth:`~modaltsb.solvers.triangular.StagedSolve.finish`).
 
@@ -374,17 +377,17 @@ def _steps(model, excitation, dt, n_steps, scheme, record, record_every, progres
         up_v, vp_v, uw_v, vw_v = predict(u_v, v_v, a_v, dt, scheme)
         # many real columns: the internal force goes straight into the staged solve's
         # buffer, and the correctors ride on the solution's write
-        into = (S_lu.begin(n_col, dtype) if fused and rows_w.cols is not None else None)
+        staged = S_lu.begin(n_col, dtype) if fused and rows_w.cols is not None else None
         g_s, g_v = _residual(model_w, rows_w, gam, irr, 1.0, 1.0, am, uw_s, vw_s, a_w, uw_v,
-                             vw_v, a_v, pred, into)
+                             vw_v, a_v, pred, staged)
         # in the window the new acceleration overwrites a (the predictors and the residual
         # have read it)
         a1_s, a1_v = _eliminate(model_w, rows_w, comp, S_lu, ops, g_s, g_v,
                                 None if win is None else a_w,
-                                None if into is None else (up_s, vp_s, c_u, c_v))
-        if into is None and in_place:
+                                None if staged is None else (up_s, vp_s, c_u, c_v))
+        if staged is None and in_place:
             correct_in_place(up_s, vp_s, a1_s, c_u, c_v)
-        elif into is None:
+        elif staged is None:
             u_s, v_s = up_s + c_u * a1_s, vp_s + c_v * a1_s
         u_v, v_v = up_v + c_u * a1_v, vp_v + c_v * a1_v
         if win is None:
@@ -392,7 +395,7 @@ def _steps(model, excitation, dt, n_steps, scheme, record, record_every, progres
         a_v = a1_v
         # the fused step summed a1_s as it wrote it: the whole check only when that sum is
         # not finite
-        finite_sum = into is not None and np.isfinite(into.total)
+        finite_sum = staged is not None and np.isfinite(staged.total)
         check_finite(model, n, t1, *((a_v,) if finite_sum else (a1_s, a_v)))
         if comp is not None and n % 200 == 0:
             comp.forget(model.positions(t1).min() - 2.0)

@@ -138,7 +138,7 @@ def _pseudo_irregularity(rsr: RandomSetup, cols: np.ndarray, with_mean: bool):
 
 def _parity_blocks(rsr: RandomSetup, cols: np.ndarray, B: int) -> tuple[list, list]:
     """The pseudo columns in blocks of at most B that each keep one mirror parity (each
-    group cut into blocks of even sizes).
+    group cut into blocks of equal sizes, differing by one at most).
 
     On a mirror-symmetric model (:mod:`modaltsb.solvers.mirror`) every component's rail
     map T[:, c] is symmetric (vertical, gauge: +1) or antisymmetric (alignment, cross
@@ -172,8 +172,8 @@ def _parity_blocks(rsr: RandomSetup, cols: np.ndarray, B: int) -> tuple[list, li
 
 
 def _even_blocks(cols: np.ndarray, B: int) -> list:
-    """``cols`` cut into the fewest blocks of at most B rows, of sizes that differ by one at
-    most (blocks of 263 and 137 columns would leave a worker idle at the end)."""
+    """``cols`` cut into the fewest blocks of at most B rows, of equal sizes differing by
+    one at most (blocks of 263 and 137 columns would leave a worker idle at the end)."""
     if not len(cols):
         return []
     return np.array_split(cols, -(-len(cols) // B))

@@ -121,6 +121,13 @@ def predict_internal(K, C, u: np.ndarray, v: np.ndarray, a: np.ndarray, c_uv: fl
     """
     fits = (_fits(K, u) and _fits(C, v) and v.shape == u.shape and a.shape == u.shape
             and a.dtype == np.float64 and a.flags.c_contiguous)
+    if into is not None:             # the compiled writer does not check bounds
+        rows, w = into
+        n, k = u.shape
+        if (w.ndim != 3 or w.dtype != np.float64 or not w.flags.c_contiguous
+                or w.shape[1] != n or w.shape[0] * w.shape[2] < k or rows.shape != (n,)):
+            raise ValueError(f"predict_internal: into must be (rows of shape ({n},), a "
+                             f"C-ordered float64 w of shape (n_ch, {n}, m) with n_ch m ≥ {k})")
     if fits:
         if into is None:
             out = np.empty_like(u)

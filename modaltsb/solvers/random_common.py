@@ -443,9 +443,17 @@ def expected_maxima(t, stats: dict, method: str = "vanmarcke", workers: int = 1)
     Returns
     -------
     dict
-        Response name → E[max_t |y(t)|], shape (...).
+        Response name → E[max_t |y(t)|] [unit of y], shape (...).
+
+    Raises
+    ------
+    CaseError
+        An unknown ``method`` (before any worker starts).
     """
     from modaltsb.solvers.parallel import map_blocks
+    if method not in PEAK_METHODS:
+        raise CaseError(f"output.peak_factor = {method!r}: allowed values are "
+                        f"{', '.join(PEAK_METHODS)}")
     n_t = len(np.asarray(t))
     flat = {name: [np.asarray(x, dtype=float).reshape(-1, n_t) for x in arrays]
             for name, arrays in stats.items()}

@@ -469,8 +469,11 @@ class StagedSolve:
         tuple of ndarray
             (rows (n,) int64, w (n_ch, n, m) float64).
         """
+        return self._fill("target")
+
+    def _fill(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         if self._generation != self.f._generation or self._stage != "fill":
-            raise RuntimeError("StagedSolve.target: only before forward, on a solve made "
+            raise RuntimeError(f"StagedSolve.{name}: only before forward, on a solve made "
                                "by TriangularFactor.begin")
         return self.f._pin, self.w
 
@@ -484,9 +487,13 @@ class StagedSolve:
         values : ndarray (r, k)
             What to add (float64).
         """
-        rows, w = self.target()
-        _add_rows(rows[np.asarray(idx, dtype=np.int64)],
-                  np.ascontiguousarray(values, dtype=float), w)
+        rows, w = self._fill("add_rows")
+        idx = np.asarray(idx, dtype=np.int64)
+        if values.shape != (len(idx), self.k) or (len(idx) and not (
+                0 <= idx.min() and idx.max() < self.f.n)):
+            raise ValueError(f"StagedSolve.add_rows: values of shape {(len(idx), self.k)} "
+                             f"for coordinates 0 … {self.f.n - 1}; got {values.shape}")
+        _add_rows(rows[idx], np.ascontiguousarray(values, dtype=float), w)
 
     def forward(self) -> "StagedSolve":
         """The forward substitution of the filled right-hand sides; then :meth:`read`.
@@ -551,28 +558,28 @@ class StagedSolve:
         -------
         ndarray (n, k)
         """
-        self._enter("finish", "done")
         if np.iscomplexobj(mu):
             raise TypeError("StagedSolve.finish: real contact unknowns only")
         f = self.f
+        shape = (f.n, self.k)
+        for name, y in (("out", out),) + (() if correct is None else
+                                          (("u", correct[0]), ("v", correct[1]))):
+            if y is not None and (y.shape != shape or y.dtype != np.float64
+                                  or not y.flags.c_contiguous):
+                raise ValueError(f"StagedSolve.finish: {name} must be C-ordered float64 of "
+                                 f"shape {shape}")
+        self._enter("finish", "done")
         start = f._pin[np.unique(rows.cols[rows.vals[0] != 0.0])]
         f._stamp += 1
         reach = _reach(f._Lt[0], f._Lt[1], start, f._mark, f._stamp)
         d = f._buffer("z", self.w.shape)
         _subtract_spread(*f._L, reach, f._mark, f._stamp, f._pin, rows.cols, rows.vals[0],
                          np.ascontiguousarray(mu, dtype=float), self.w, d)
-        x = np.empty((f.n, self.k)) if out is None else out
-        if x.shape != (f.n, self.k) or x.dtype != np.float64 or not x.flags.c_contiguous:
-            raise ValueError(f"StagedSolve.finish: out must be C-ordered float64 of shape "
-                             f"{(f.n, self.k)}")
+        x = np.empty(shape) if out is None else out
         if correct is None:
             _backward_staged(*f._U, f._dinv, f._q_out, self.w, x)
             return x
         u, v, c_u, c_v = correct
-        for y in (u, v):
-            if y.shape != x.shape or y.dtype != np.float64 or not y.flags.c_contiguous:
-                raise ValueError("StagedSolve.finish: u and v must be C-ordered float64 of "
-                                 f"shape {x.shape}")
         self.total = _backward_correct(*f._U, f._dinv, f._q_out, self.w, x, u, v,
                                        float(c_u), float(c_v))
         return x

@@ -14,7 +14,9 @@ average-acceleration rule is of second order.
 Small default: one 10 m span on slab track, one trailer, 30 ms, Monte Carlo with 8 samples
 (the same samples at every Δt, so that their σ differ by the time step alone; PEM's σ in
 ``--full``), Δt = 1, 0.5 and 0.25 ms.  ``--full``: the default case by PEM at Δt = 2, 1, 0.5
-and 0.25 ms (hours per run on the project's machine today).
+and 0.25 ms (about 40 min at 0.5 ms on the project's machine today, twice that at 0.25 ms).
+With ``--full`` every run is saved in ``docs/results/runs/`` and read back when the study
+runs again with the same code, so a stopped study resumes (``_study.run``).
 """
 
 from __future__ import annotations
@@ -57,7 +59,8 @@ def observed_order(y_h, y_h2, y_h4) -> float:
     return float(np.log2(a / b)) if a > 0 and b > 0 else math.nan
 
 
-def main(full: bool = False, outdir=None, overrides=None, dts=None) -> xr.Dataset:
+def main(full: bool = False, outdir=None, overrides=None, dts=None,
+         saved=None) -> xr.Dataset:
     """Run the case at each Δt; errors against the finest, the observed order.
 
     Parameters
@@ -71,6 +74,9 @@ def main(full: bool = False, outdir=None, overrides=None, dts=None) -> xr.Datase
     dts : sequence of float, optional
         Time steps [s], each dividing the largest (default 1, 0.5, 0.25 ms; full 2, 1,
         0.5, 0.25 ms).
+    saved : path-like, optional
+        Folder of saved runs to write and read back (``_study.run``; default
+        ``_study.SAVED`` for ``full``, none for the small default).
 
     Returns
     -------
@@ -86,7 +92,8 @@ def main(full: bool = False, outdir=None, overrides=None, dts=None) -> xr.Datase
     base = _study.load(full, SMALL, _study.PAPER_PEM, overrides)
     out = _study.folder("time_step", outdir)
     cache = _study.CACHE
-    runs = [_study.run(base.replace({"analysis.dt": float(h)}), cache) for h in dts]
+    saved = _study.saved_folder(full, saved)
+    runs = [_study.run(base.replace({"analysis.dt": float(h)}), cache, saved) for h in dts]
     t_end = min(float(r.result.time[-1]) for r in runs)      # a duration that is not a
     t = runs[0].result.time.values                            # multiple of every step
     t = t[t <= t_end + 1e-9]
@@ -123,7 +130,9 @@ def main(full: bool = False, outdir=None, overrides=None, dts=None) -> xr.Datase
                 "response": ("response", np.array(names, dtype=object)),
                 "dt": ("dt", np.asarray(dts), {"units": "s", "long_name": "time step"})})
     ds.attrs.update({"method": base.analysis.method, "integrator": base.analysis.integrator,
-                     "median_order": float(np.nanmedian(order))})
+                     "median_order": float(np.nanmedian(order)),
+                     "read_back": _study.read_back([(f"dt = {h * 1e3:g} ms", r)
+                                                    for h, r in zip(dts, runs)])})
     files = [_study.write_dataset(ds, out / "time_step.nc", base)]
     if _study.plots_module() is not None:
         files.append(_figure(out, ds, full))
@@ -181,6 +190,9 @@ def _readme(out, ds, full, warns, command):
                                     for h, w in zip(dts, ds.wall_time.values)) + "."),
         ("Figure", "![error against dt](error_against_dt.png)"),
         ("Warnings", "\n".join(f"- {w}" for w in warns) or "None.")]
+    if ds.attrs["read_back"] != "none":
+        sections.append(("Saved runs", "Read back from saved runs (their wall time is the "
+                         f"one they were made with): {ds.attrs['read_back']}."))
     return _study.write_readme(
         out, "Time step", __doc__.split("\n\n")[0].replace("\n", " "), full, sections,
         command)

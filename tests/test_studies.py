@@ -180,6 +180,17 @@ def test_scaled_suspension_copies_the_car():
     assert stiff.bridge.bearing_stiffness_z == 1.5 * case.bridge.bearing_stiffness_z
 
 
+def test_time_step_resumes_from_saved_runs(tmp_path):
+    """With a folder of saved runs the time-step study saves one run per Δt; run again,
+    it reads them all back and gives the same errors."""
+    runs = tmp_path / "runs"
+    first = time_step.main(outdir=tmp_path / "a", saved=runs)
+    assert len(list(runs.glob("*.nc"))) == 3 and first.attrs["read_back"] == "none"
+    again = time_step.main(outdir=tmp_path / "b", saved=runs)
+    assert all(f"dt = {h:g} ms:" in again.attrs["read_back"] for h in (1, 0.5, 0.25))
+    assert np.array_equal(again.error.values, first.error.values, equal_nan=True)
+
+
 def test_a_saved_run_is_read_back_for_the_same_case_only(tmp_path, monkeypatch):
     """A study's saved run is read back, with its wall time and warnings, for the same case
     and code; another case, an edited file, a run made by other code and an unreadable

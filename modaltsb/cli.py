@@ -574,7 +574,9 @@ _VERBS = {"run": _run, "describe": _describe, "modes": _modes, "init": _init,
 
 # --------------------------------------------------------------------------- init
 #: The paper's analysis (issue 10, docs/random.md): key → (value, why).  ``init`` marks the
-#: keys where the default case differs.
+#: keys where the default case differs.  It runs on the unreduced FE model, the default:
+#: the system modes (``reduction.system_modes = "truncated"``) are slower on the default
+#: case and carry a σ error of 4.5–7 % (docs/random.md), so they are not marked.
 PAPER = {
     "analysis.method": ("pem", "the paper's analysis is the pseudo-excitation method"),
     "analysis.speed_kmh": (300.0, "the paper's train speed"),
@@ -583,11 +585,6 @@ PAPER = {
     "irregularity.spectrum": ("german_low", "the paper's German low-interference spectrum"),
     "irregularity.components": (["vertical", "alignment", "cross_level", "gauge"],
                                 "all four components, as the paper"),
-    "reduction.system_modes": ("truncated", "PEM on the system modes takes about an hour "
-                               "instead of a day; docs/random.md"),
-    "reduction.system_cutoff_hz": (300.0, "the system modes of docs/random.md"),
-    "reduction.system_damping": ("diagonal", "the system modes of docs/random.md"),
-    "reduction.system_residual": ("static", "the system modes of docs/random.md"),
 }
 
 #: Rules that tie several keys together (modaltsb.case and modaltsb.run check them).

@@ -20,7 +20,7 @@ the baseline, the widest bar on top.
     python studies/parameters.py --full     default case, PEM (nine runs)
 
 Small default: one 10 m span on slab track (2.5 m fasteners), one trailer, deterministic,
-40 ms.  ``--full``: the default case by PEM (about 40 min per run on the project's
+40 ms.  ``--full``: the default case by PEM (about 24 min per run on the project's
 machine today).  A loop of runs, not ``modaltsb.sweep``: a sweep is the outer product of
 single keys' values, while each point here scales a group of keys together (the car
 suspension through new vehicle tables).  With ``--full`` every run is saved in

@@ -14,7 +14,7 @@ average-acceleration rule is of second order.
 Small default: one 10 m span on slab track, one trailer, 30 ms, Monte Carlo with 8 samples
 (the same samples at every Δt, so that their σ differ by the time step alone; PEM's σ in
 ``--full``), Δt = 1, 0.5 and 0.25 ms.  ``--full``: the default case by PEM at Δt = 2, 1, 0.5
-and 0.25 ms (about 40 min at 0.5 ms on the project's machine today, twice that at 0.25 ms).
+and 0.25 ms (about 24 min at 0.5 ms on the project's machine today, twice that at 0.25 ms).
 With ``--full`` every run is saved in ``docs/results/runs/`` and read back when the study
 runs again with the same code, so a stopped study resumes (``_study.run``).
 """

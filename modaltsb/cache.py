@@ -29,6 +29,7 @@ from collections.abc import MutableMapping
 from pathlib import Path
 
 from modaltsb.errors import CaseError
+from modaltsb.results import with_umask
 
 __all__ = ["DiskCache", "check_folder"]
 
@@ -82,6 +83,7 @@ class DiskCache(MutableMapping):
                 pickle.dump({"format": _FORMAT, "key": key}, f,
                             protocol=pickle.HIGHEST_PROTOCOL)
                 pickle.dump(value, f, protocol=pickle.HIGHEST_PROTOCOL)
+            with_umask(tmp)
             os.replace(tmp, self._path(key))
         except BaseException:
             Path(tmp).unlink(missing_ok=True)

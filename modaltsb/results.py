@@ -39,7 +39,7 @@ from modaltsb.case import Case, case_to_toml, default_case_text
 
 __all__ = ["OutputPathError", "global_attrs", "case_title", "reduction_summary",
            "finalize", "check_output_path", "write_netcdf", "open_result", "command_line",
-           "TIME_UNITS_ON_DISK"]
+           "with_umask", "TIME_UNITS_ON_DISK"]
 
 #: Units of the time coordinates in the file (CF §4.4: "<unit> since <epoch>").
 TIME_UNITS_ON_DISK = "seconds since 1970-01-01 00:00:00"
@@ -394,6 +394,21 @@ def check_output_path(path: str | Path, overwrite: bool = False) -> Path:
     return p
 
 
+def with_umask(path: str | Path) -> None:
+    """Give ``path`` the mode a new file gets under the user's umask (0o666 & ~umask).
+
+    Files made by :func:`tempfile.mkstemp` start as 0o600, and the mode survives the
+    rename onto their final name; results, sweep folders and reduction caches are meant
+    to be read by colleagues as the user's umask allows.
+
+    Parameters
+    ----------
+    path : str or Path
+        An existing file.
+    """
+    os.chmod(path, 0o666 & ~_umask())
+
+
 def _umask() -> int:
     try:
         with open("/proc/self/status") as f:
@@ -474,7 +489,7 @@ def write_netcdf(ds: xr.Dataset, path: str | Path, overwrite: bool = True) -> Pa
     out = _encode(finalize(out))
     try:
         out.to_netcdf(tmp, engine="netcdf4")
-        os.chmod(tmp, 0o666 & ~_umask())
+        with_umask(tmp)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)

@@ -1,6 +1,8 @@
 """The disk cache: a mapping that survives the process, reused by runs of one structure."""
 
+import os
 import pickle
+import stat
 
 import numpy as np
 import pytest
@@ -97,3 +99,15 @@ def test_cli_cache_option(tmp_path, capsys):
         args += ["--set", f"{k}={v!r}".replace("'", '"')]
     assert main(args) == 0
     assert len(list((tmp_path / "c").glob("*.pkl"))) >= 2
+
+
+@pytest.mark.parametrize("mask, mode", [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664)])
+def test_entries_are_written_with_the_users_umask(tmp_path, mask, mode):
+    old = os.umask(mask)
+    try:
+        c = DiskCache(tmp_path / "c")
+        c["k"] = 1
+        (entry,) = [p for p in (tmp_path / "c").iterdir()]
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(entry.stat().st_mode) == mode

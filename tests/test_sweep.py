@@ -14,6 +14,7 @@ import argparse
 import json
 import os
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -30,7 +31,7 @@ from modaltsb.sweep import point_case, sweep
 from modaltsb.sweep.command import add_parser, main
 from modaltsb.sweep.engine import local_cluster
 from modaltsb.sweep.spec import dim_names, make_spec, parse_spec
-from modaltsb.sweep.store import write_sweep
+from modaltsb.sweep.store import CASE_FILE, MANIFEST, write_manifest, write_sweep
 from modaltsb.sweep.summary import summarize
 from modaltsb.threads import blas_threads
 
@@ -195,6 +196,17 @@ def test_point_case_runs_random_points_single_process():
 
 
 # --------------------------------------------------------------------------- summaries
+def test_the_sweep_folder_is_written_with_the_users_umask(tmp_path):
+    case = modaltsb.load_case(overrides=LOADS)
+    old = os.umask(0o022)
+    try:
+        write_manifest(tmp_path / "s", case, {"analysis.speed_kmh": [200.0]}, False)
+    finally:
+        os.umask(old)
+    for name in (MANIFEST, CASE_FILE):
+        assert stat.S_IMODE((tmp_path / "s" / name).stat().st_mode) == 0o644, name
+
+
 def test_summary_of_a_deterministic_run_is_the_largest_magnitude():
     with blas_threads():
         ds = modaltsb.run(modaltsb.load_case(overrides=LOADS))

@@ -33,6 +33,7 @@ from modaltsb.results import (
     check_output_path,
     global_attrs,
     open_result,
+    with_umask,
     write_netcdf,
 )
 from modaltsb.sweep.point import PointResult
@@ -166,6 +167,7 @@ def _write_text(path: Path, text: str) -> None:
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
+        with_umask(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -24,12 +24,11 @@ from __future__ import annotations
 import hashlib
 import os
 import pickle
-import tempfile
 from collections.abc import MutableMapping
 from pathlib import Path
 
 from modaltsb.errors import CaseError
-from modaltsb.results import with_umask
+from modaltsb.files import atomic_write
 
 __all__ = ["DiskCache", "check_folder"]
 
@@ -77,17 +76,9 @@ class DiskCache(MutableMapping):
 
     def __setitem__(self, key, value) -> None:
         self.folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=self.folder, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                pickle.dump({"format": _FORMAT, "key": key}, f,
-                            protocol=pickle.HIGHEST_PROTOCOL)
-                pickle.dump(value, f, protocol=pickle.HIGHEST_PROTOCOL)
-            with_umask(tmp)
-            os.replace(tmp, self._path(key))
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_write(self._path(key), binary=True, suffix=".tmp") as f:
+            pickle.dump({"format": _FORMAT, "key": key}, f, protocol=pickle.HIGHEST_PROTOCOL)
+            pickle.dump(value, f, protocol=pickle.HIGHEST_PROTOCOL)
 
     def __delitem__(self, key) -> None:
         try:

@@ -36,10 +36,11 @@ import numpy as np
 import xarray as xr
 
 from modaltsb.case import Case, case_to_toml, default_case_text
+from modaltsb.files import with_umask
 
 __all__ = ["OutputPathError", "global_attrs", "case_title", "reduction_summary",
            "finalize", "check_output_path", "write_netcdf", "open_result", "command_line",
-           "with_umask", "TIME_UNITS_ON_DISK"]
+           "TIME_UNITS_ON_DISK"]
 
 #: Units of the time coordinates in the file (CF §4.4: "<unit> since <epoch>").
 TIME_UNITS_ON_DISK = "seconds since 1970-01-01 00:00:00"
@@ -392,34 +393,6 @@ def check_output_path(path: str | Path, overwrite: bool = False) -> Path:
     os.close(fd)
     os.remove(probe)
     return p
-
-
-def with_umask(path: str | Path) -> None:
-    """Give ``path`` the mode a new file gets under the user's umask (0o666 & ~umask).
-
-    Files made by :func:`tempfile.mkstemp` start as 0o600, and the mode survives the
-    rename onto their final name; results, sweep folders and reduction caches are meant
-    to be read by colleagues as the user's umask allows.
-
-    Parameters
-    ----------
-    path : str or Path
-        An existing file.
-    """
-    os.chmod(path, 0o666 & ~_umask())
-
-
-def _umask() -> int:
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except (OSError, ValueError, IndexError):
-        pass
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
 
 
 def _alive(pid: int) -> bool:

@@ -195,7 +195,6 @@ def test_point_case_runs_random_points_single_process():
     assert det.analysis.workers == modaltsb.load_case().analysis.workers   # not read there
 
 
-# --------------------------------------------------------------------------- summaries
 def test_the_sweep_folder_is_written_with_the_users_umask(tmp_path):
     case = modaltsb.load_case(overrides=LOADS)
     old = os.umask(0o022)
@@ -207,6 +206,7 @@ def test_the_sweep_folder_is_written_with_the_users_umask(tmp_path):
         assert stat.S_IMODE((tmp_path / "s" / name).stat().st_mode) == 0o644, name
 
 
+# --------------------------------------------------------------------------- summaries
 def test_summary_of_a_deterministic_run_is_the_largest_magnitude():
     with blas_threads():
         ds = modaltsb.run(modaltsb.load_case(overrides=LOADS))

@@ -20,20 +20,18 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import xarray as xr
 
 from modaltsb.case import Case, case_to_toml, load_case
 from modaltsb.errors import CaseError
+from modaltsb.files import atomic_write
 from modaltsb.results import (
     OutputPathError,
     check_output_path,
     global_attrs,
     open_result,
-    with_umask,
     write_netcdf,
 )
 from modaltsb.sweep.point import PointResult
@@ -163,15 +161,8 @@ def read_point(path: Path) -> PointResult | None:
 
 
 def _write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        with_umask(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_write(path) as f:
+        f.write(text)
 
 
 def write_manifest(folder: Path, case: Case, params: dict, keep_time: bool) -> None:

@@ -54,6 +54,7 @@ __all__ = [
     "load_case",
     "parse_override",
     "case_to_toml",
+    "dotted_overrides",
     "default_case_text",
     "schema",
     "allowed_text",
@@ -938,6 +939,34 @@ def case_to_dict(case: Case) -> dict:
         out["vehicles"] = {n: {k: list(v) if isinstance(v, tuple) else v for k, v in items}
                            for n, items in case.vehicles}
     return out
+
+
+def dotted_overrides(data: Mapping[str, Any]) -> dict:
+    """Nested case tables (a parsed case file, :func:`case_to_dict`) as dotted overrides.
+
+    Parameters
+    ----------
+    data : mapping
+        ``{"bridge": {"n_spans": 9, …}, "vehicles": {name: {key: value}}, …}``.
+
+    Returns
+    -------
+    dict
+        ``{"bridge.n_spans": 9, "vehicles.<name>.<key>": …, …}``, which
+        ``load_case(overrides=…)`` takes.
+    """
+    flat = {}
+    for table, content in data.items():
+        if not isinstance(content, dict):
+            flat[table] = content
+        elif table == "vehicles":
+            for name, keys in content.items():
+                for k, v in keys.items():
+                    flat[f"vehicles.{name}.{k}"] = v
+        else:
+            for k, v in content.items():
+                flat[f"{table}.{k}"] = v
+    return flat
 
 
 def case_to_toml(case: Case) -> str:

@@ -36,7 +36,7 @@ import traceback
 import warnings
 from pathlib import Path
 
-from modaltsb.case import CaseWarning, load_case, parse_override
+from modaltsb.case import CaseWarning, dotted_overrides, load_case, parse_override
 from modaltsb.errors import CaseError, ModelError, SolverError
 from modaltsb.results import OutputPathError, check_output_path
 
@@ -188,22 +188,6 @@ def _parser() -> argparse.ArgumentParser:
 
 
 # --------------------------------------------------------------------------- helpers
-def _flatten(data: dict) -> dict:
-    """Nested case tables → dotted overrides (``{"bridge.n_spans": 9, ...}``)."""
-    flat = {}
-    for table, content in data.items():
-        if not isinstance(content, dict):
-            flat[table] = content
-        elif table == "vehicles":
-            for name, keys in content.items():
-                for k, v in keys.items():
-                    flat[f"vehicles.{name}.{k}"] = v
-        else:
-            for k, v in content.items():
-                flat[f"{table}.{k}"] = v
-    return flat
-
-
 def _open(path: str):
     """A result file, or a one-line UsageError."""
     from modaltsb.results import open_result
@@ -229,7 +213,7 @@ def _load(args):
         data = tomllib.loads(ds.attrs["case"])
     except tomllib.TOMLDecodeError as exc:
         raise UsageError(f"the case attribute of {source!r} is not TOML ({exc})") from None
-    overrides = _flatten(data)
+    overrides = dotted_overrides(data)
     for text in args.overrides:
         k, v = parse_override(text)
         overrides[k] = v

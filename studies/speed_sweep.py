@@ -8,6 +8,8 @@ acceleration EN 1990, car body, Q/P, ΔP/P) at each speed.
 
     python studies/speed_sweep.py            small default (seconds)
     python studies/speed_sweep.py --full     default case, PEM, 200 ... 350 km/h
+    python studies/speed_sweep.py --full --previous docs/results/speed_sweep/speed_sweep.nc
+                                             only the speeds that file lacks, then merged
 
 Small default: one 10 m span without track (the wheels act on the girder), one trailer,
 60 ms, the vertical profile on 4 wavenumbers, 200 and 300 km/h.  ``--full``: the default
@@ -25,7 +27,10 @@ import _study
 import numpy as np
 import xarray as xr
 
+from modaltsb.case import case_to_toml
 from modaltsb.convergence import ROUNDOFF_FLOOR, STANDARD_RESPONSES
+from modaltsb.errors import CaseError
+from modaltsb.results import open_result
 
 #: Small default: 60 ms of one trailer on one 10 m girder, PEM.
 SMALL = {**_study.SMALL, **_study.SMALL_RANDOM, "track.kind": "none",
@@ -62,7 +67,7 @@ def without_zero_responses(ds: xr.Dataset) -> xr.Dataset:
 
 
 def main(full: bool = False, outdir=None, overrides=None, speeds=None, folder=None,
-         workers=None) -> xr.Dataset:
+         workers=None, previous=None) -> xr.Dataset:
     """PEM at each speed through :func:`modaltsb.sweep.sweep`; the sweep dataset, verdict
     table, figures.
 
@@ -81,6 +86,10 @@ def main(full: bool = False, outdir=None, overrides=None, speeds=None, folder=No
         temporary folder.
     workers : int, optional
         Worker processes of the local Dask cluster (default: the machine's cores).
+    previous : sequence of path-like, optional
+        Earlier results of this study (``speed_sweep.nc``) for the same case: their speeds
+        are not run again, and the result is their merge with the speeds run now
+        (:func:`modaltsb.sweep.merge.merge`, which refuses another case).
 
     Returns
     -------
@@ -94,17 +103,30 @@ def main(full: bool = False, outdir=None, overrides=None, speeds=None, folder=No
     ------
     RuntimeError
         When a speed failed (its error text).
+    CaseError
+        When a ``previous`` file is not a sweep of the same case.
     """
     from modaltsb.sweep import sweep
+    from modaltsb.sweep.merge import merge
     speeds = [float(v) for v in (speeds or (np.arange(200.0, 351.0, 25.0) if full
                                              else (200.0, 300.0)))]
     base = _study.load(full, SMALL, _study.PAPER_PEM, overrides)
     out = _study.folder("speed_sweep", outdir)
+    pieces = [open_result(p) for p in previous or ()]
+    for p, piece in zip(previous or (), pieces):
+        if piece.attrs.get("case") != case_to_toml(base):
+            raise CaseError(f"speed sweep: {str(p)!r} is a sweep of another case than this "
+                            "one (its case attribute differs)")
+    done = {float(v) for piece in pieces for v in piece.speed_kmh.values}
+    todo = [v for v in speeds if v not in done]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        sw = sweep(base, {"analysis.speed_kmh": speeds}, folder=folder, workers=workers,
-                   progress=False)
-    warns = sorted({" ".join(str(w.message).split()) for w in caught})
+        if todo:
+            pieces.append(sweep(base, {"analysis.speed_kmh": todo}, folder=folder,
+                                workers=workers, progress=False))
+    sw = merge(pieces) if previous else pieces[0]
+    speeds = [float(v) for v in sw.speed_kmh.values]
+    warns = _warnings(sw, caught)
     bad = [f"{v:g} km/h: {e}" for v, st, e in zip(speeds, sw.status.values, sw.error.values)
            if st != "ok"]
     if bad:
@@ -121,6 +143,16 @@ def main(full: bool = False, outdir=None, overrides=None, speeds=None, folder=No
     files.append(_readme(out, ds, _verdicts(ds), speeds, full, warns))
     _study.done(out, files)
     return ds
+
+
+def _warnings(ds: xr.Dataset, caught) -> list[str]:
+    """The warnings of the points (the sweep's ``warnings``, reused points too), each
+    with its speed; the warnings caught in this call where the sweep has none."""
+    if "warnings" not in ds:
+        return sorted({" ".join(str(w.message).split()) for w in caught})
+    return [f"{' '.join(m.split())} ({v:g} km/h)"
+            for v, text in zip(ds.speed_kmh.values, ds.warnings.values)
+            for m in str(text).splitlines()]
 
 
 def _verdicts(ds: xr.Dataset) -> list | None:
@@ -182,4 +214,8 @@ def _readme(out, ds, verdict_rows, speeds, full, warns):
 
 
 if __name__ == "__main__":
-    main(**vars(_study.parser(__doc__, sweep=True).parse_args()))
+    cli = _study.parser(__doc__, sweep=True)
+    cli.add_argument("--previous", action="append", metavar="SPEED_SWEEP.nc",
+                     help="an earlier result of this study for the same case: its speeds "
+                          "are not run again (repeatable)")
+    main(**vars(cli.parse_args()))

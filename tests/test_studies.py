@@ -8,8 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import xarray as xr
 
 import modaltsb
+from modaltsb.errors import CaseError
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 sys.path.insert(0, str(STUDIES))
@@ -121,6 +123,22 @@ def test_speed_sweep(tmp_path):
     # faster: the same profile excites higher frequencies (S(ω) = S(Ω)/v, a ~ ω²)
     s = ds.girder_acc_z_std_max.max("span")
     assert float(s.sel(speed_kmh=300.0)) > float(s.sel(speed_kmh=200.0))
+
+
+def test_speed_sweep_extends_a_previous_result(tmp_path):
+    first = speed_sweep.main(outdir=tmp_path / "a")
+    ds = speed_sweep.main(outdir=tmp_path / "b", speeds=(250.0, 200.0),
+                          previous=[tmp_path / "a" / "speed_sweep.nc"])
+    assert list(ds.speed_kmh.values) == [200.0, 250.0, 300.0]
+    assert ds.attrs["sweep_points_run"] == 3          # 2 in the first call, 1 now
+    for v in (200.0, 300.0):                          # the earlier points, unchanged
+        xr.testing.assert_identical(ds.girder_acc_z_max.sel(speed_kmh=v),
+                                    first.girder_acc_z_max.sel(speed_kmh=v))
+    assert "| 200 km/h | 250 km/h | 300 km/h |" in (tmp_path / "b" / "README.md").read_text()
+    with pytest.raises(CaseError, match="another case"):
+        speed_sweep.main(outdir=tmp_path / "c", overrides=["analysis.dt=5e-4"],
+                         previous=[tmp_path / "a" / "speed_sweep.nc"])
+    assert not (tmp_path / "c" / "README.md").exists()
 
 
 def test_hslm(tmp_path):

@@ -25,11 +25,13 @@ import pytest
 import xarray as xr
 
 import modaltsb
+from modaltsb.case import IgnoredKeyWarning
 from modaltsb.errors import CaseError, CaseKeyError, ModelError
 from modaltsb.results import OutputPathError, open_result
 from modaltsb.sweep import point_case, sweep
 from modaltsb.sweep.command import add_parser, main
 from modaltsb.sweep.engine import local_cluster
+from modaltsb.sweep.merge import merge
 from modaltsb.sweep.spec import dim_names, make_spec, parse_spec
 from modaltsb.sweep.store import CASE_FILE, MANIFEST, write_manifest, write_sweep
 from modaltsb.sweep.summary import summarize
@@ -309,6 +311,23 @@ def test_kept_time_histories_have_a_time_coordinate_per_point(client, tmp_path):
     xr.testing.assert_allclose(back.girder_acc_z, ds.girder_acc_z, rtol=0, atol=0)
 
 
+def test_a_points_warnings_are_kept_in_its_file_and_the_result(client, tmp_path):
+    case = modaltsb.load_case(overrides={**LOADS, "analysis.rho_inf": 0.5})
+    params = {"analysis.speed_kmh": [200.0, 250.0, -5.0]}
+    with pytest.warns(IgnoredKeyWarning, match=r"rho_inf.*\(2 of 2 points run\)"):
+        ds = sweep(case, params, client=client, folder=tmp_path / "w", progress=False)
+    with blas_threads(), pytest.warns(IgnoredKeyWarning) as said:
+        modaltsb.run(point_case(case, {"analysis.speed_kmh": 200.0}))
+    expected = "\n".join(str(w.message) for w in said)
+    assert list(ds.warnings.values) == [expected, expected, ""]
+    # a resumed sweep reads them back from the points' files
+    again = sweep(case, params, client=client, folder=tmp_path / "w", progress=False)
+    assert again.attrs["sweep_points_reused"] == 2           # -5 is refused, not run
+    assert list(again.warnings.values) == list(ds.warnings.values)
+    write_sweep(again, tmp_path / "w.nc")
+    assert list(open_result(tmp_path / "w.nc").warnings.values) == list(ds.warnings.values)
+
+
 def test_killed_sweep_resumes_with_only_the_missing_points(client, tmp_path):
     """The sweep process (with its own LocalCluster, of one worker to start fast) is
     terminated after some points have their files; a rerun with the same folder (on the
@@ -436,6 +455,106 @@ def test_command_line_sweep_and_resume(scheduler, tmp_path, capsys, monkeypatch)
     with pytest.raises(SystemExit):
         _cli(["--help"])
     assert "examples:" in capsys.readouterr().out
+
+
+# --------------------------------------------------------------------------- merge
+def _point_values(ds, dims, index):
+    """Every variable of one point of a sweep result, its own NaN/"" padding dropped."""
+    at = ds.isel(dict(zip(dims, index)))
+    return {name: at[name] for name in at.data_vars if name != "wall_time"}
+
+
+@pytest.mark.filterwarnings("ignore::modaltsb.case.IgnoredKeyWarning")
+def test_merged_pieces_are_the_sweep_over_all_values(client, tmp_path, capsys, monkeypatch):
+    case = modaltsb.load_case(overrides={**LOADS, "analysis.rho_inf": 0.5})    # a warning
+    whole = {"analysis.speed_kmh": [-5.0, 200.0, 250.0, 300.0], "bridge.n_spans": [1, 3]}
+    ref = sweep(case, whole, client=client, progress=False)
+    low = sweep(case, {"analysis.speed_kmh": [300.0, 200.0], "bridge.n_spans": [1, 3]},
+                client=client, progress=False)
+    high = sweep(case, {"analysis.speed_kmh": [250.0, -5.0], "bridge.n_spans": [1, 3]},
+                 client=client, progress=False)
+    write_sweep(low, tmp_path / "low.nc")
+    ds = merge([tmp_path / "low.nc", high])
+    # the layout of one sweep over all the values: dims, coordinates, variables, dtypes
+    assert json.loads(ds.attrs["sweep"]) == whole
+    assert list(ds.speed_kmh.values) == whole["analysis.speed_kmh"]    # sorted
+    assert set(ds.variables) == set(ref.variables)
+    for name in ref.variables:
+        assert ds[name].dims == ref[name].dims, name
+    assert list(ds.status.values[:, 0]) == ["failed", "ok", "ok", "ok"]
+    assert ds.warnings.values.tolist() == ref.warnings.values.tolist()
+    assert ds.error.values[0, 0].startswith("CaseError: analysis.speed_kmh = -5.0")
+    # each point is its piece's point, bit for bit (merging is a relayout) ...
+    for piece in (low, high):
+        for i, v in enumerate(piece.speed_kmh.values):
+            for j in range(2):
+                k = whole["analysis.speed_kmh"].index(float(v))
+                mine = _point_values(ds, ("speed_kmh", "n_spans"), (k, j))
+                theirs = _point_values(piece, ("speed_kmh", "n_spans"), (i, j))
+                for name, got in theirs.items():
+                    np.testing.assert_array_equal(
+                        mine[name].sel({d: got[d].values for d in got.dims
+                                        if d in got.indexes}).values, got.values, name)
+        assert float(ds.wall_time.sel(speed_kmh=piece.speed_kmh[0]).values[0]) == \
+            float(piece.wall_time.values[0, 0])
+    # ... and equals the sweep run over all the values at once
+    record = ["wall_time", "status", "error", "warnings"]
+    xr.testing.assert_allclose(ds.drop_vars(record), ref.drop_vars(record),
+                               rtol=1e-12, atol=0)
+    a = ds.attrs
+    assert a["sweep_points"] == 8 and a["sweep_points_failed"] == 2
+    # the refused speed -5 is never run: 4 + 2 points
+    assert a["sweep_points_run"] == low.attrs["sweep_points_run"] + \
+        high.attrs["sweep_points_run"] == 6 and a["sweep_merged"].startswith("2 sweeps: ")
+    assert len(a["history"].splitlines()) == 3 and "modaltsb.sweep.merge()" in a["history"]
+    assert a["title"].startswith("sweep of 8 points over analysis.speed_kmh (4 values), "
+                                 "bridge.n_spans (2 values)")
+    # the command line: no run, one file
+    monkeypatch.chdir(tmp_path)
+    write_sweep(high, tmp_path / "high.nc")
+    assert _cli(["--merge", "low.nc", "high.nc", "-o", "all.nc"]) == 0
+    assert "# merged 2 sweeps: 8 points (6 ok, 2 failed)" in capsys.readouterr().out
+    back = open_result(tmp_path / "all.nc")
+    xr.testing.assert_equal(back.drop_vars("wall_time"), open_result(
+        write_sweep(ds, tmp_path / "again.nc")).drop_vars("wall_time"))
+    with pytest.raises(CaseError, match="takes only the result files"):
+        _cli(["--merge", "low.nc", "--param", "analysis.dt=1e-3", "-o", "x.nc"])
+    with pytest.raises(OutputPathError, match="exists"):
+        _cli(["--merge", "low.nc", "high.nc", "-o", "all.nc"])
+
+
+def test_merge_refuses_pieces_that_are_not_one_sweep(client, tmp_path):
+    case = modaltsb.load_case(overrides=LOADS)
+    one = sweep(case, {"analysis.speed_kmh": [200.0]}, client=client, progress=False)
+    two = sweep(case, {"analysis.speed_kmh": [250.0, 200.0]}, client=client, progress=False)
+    other = sweep(case.replace({"analysis.dt": 2e-3}), {"analysis.speed_kmh": [300.0]},
+                  client=client, progress=False)
+    kept = sweep(case, {"analysis.speed_kmh": [300.0]}, client=client, keep=["time"],
+                 progress=False)
+    spans = sweep(case, {"bridge.n_spans": [1]}, client=client, progress=False)
+    grid = sweep(case, {"analysis.speed_kmh": [300.0], "bridge.n_spans": [2]}, client=client,
+                 progress=False)
+    grid2 = grid.copy()
+    grid2.attrs["sweep"] = json.dumps({"analysis.speed_kmh": [350.0], "bridge.n_spans": [1]})
+    with blas_threads():
+        run = modaltsb.run(case)
+    with pytest.raises(CaseError, match="holds the point speed_kmh=200"):
+        merge([one, two])
+    with pytest.raises(CaseError, match=r"another base case .*analysis\.dt = 0\.002 against "
+                                        r"0\.001"):
+        merge([one, other])
+    with pytest.raises(CaseError, match="differ in keeping time histories"):
+        merge([one, kept])
+    with pytest.raises(CaseError, match="must sweep the same keys"):
+        merge([one, spans])
+    with pytest.raises(CaseError, match="only one swept key's values may differ"):
+        merge([grid, grid2])
+    with pytest.raises(CaseError, match="is not a sweep result"):
+        merge([one, run])
+    with pytest.raises(CaseError, match="does not exist"):
+        merge([one, tmp_path / "missing.nc"])
+    with pytest.raises(CaseError, match="no sweep results"):
+        merge([])
 
 
 def _toml(overrides: dict) -> str:

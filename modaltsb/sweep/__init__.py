@@ -12,7 +12,6 @@ command line is ``modaltsb sweep`` (``modaltsb.sweep.command``).
 from __future__ import annotations
 
 import contextlib
-import json
 import sys
 import tempfile
 import warnings
@@ -21,14 +20,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-import numpy as np
 import xarray as xr
 
 from modaltsb.cache import check_folder as check_cache_folder
 from modaltsb.case import Case
 from modaltsb.errors import CaseError
-from modaltsb.results import global_attrs
-from modaltsb.sweep.combine import combine
+from modaltsb.sweep.combine import combine, sweep_attrs
 from modaltsb.sweep.command import add_parser, main
 from modaltsb.sweep.engine import (
     Progress,
@@ -59,10 +56,6 @@ __all__ = ["sweep", "point_case", "parse_spec", "summarize", "add_parser", "main
 ERRORS = ("record", "raise")
 #: What may be kept besides the summaries.
 KEEP = ("time",)
-
-#: Attributes of a point's result that describe the point, not the sweep.
-_POINT_ONLY = {"title", "history", "date_created", "case", "time_grid", "source"}
-
 
 def point_case(case: Case, overrides: Mapping[str, Any]) -> Case:
     """The case of one point: the base case with the point's values.
@@ -193,7 +186,8 @@ def sweep(case: Case, params: Mapping[str, Any], client=None, folder=None, *,
         final = [r if p is None or r is not None else _read(p)
                  for r, p in zip(plan.results, plan.paths)]
         ds = combine(spec, final)
-    _attrs(ds, case, spec, final, len(plan.tasks), plan.reused, stored, n_workers)
+    ds.attrs.update(sweep_attrs(case, spec, final, len(plan.tasks), plan.reused, stored,
+                                n_workers))
     return ds
 
 
@@ -273,35 +267,3 @@ def _run(plan: _Plan, spec: SweepSpec, client, workers, cache_folder: str, keep_
         warnings.warn(f"{message} ({n} of {len(plan.tasks)} points run)", category,
                       stacklevel=3)
     return stored, n_workers
-
-
-def _attrs(ds: xr.Dataset, case: Case, spec: SweepSpec, final, n_run: int, reused: int,
-           stored: int, n_workers: int) -> None:
-    ok = [r.summary.attrs for r in final if r is not None and r.summary is not None]
-    attrs = global_attrs(case, case.analysis.method)
-    keys = ", ".join(f"{p.key} ({len(p.values)} values)" for p in spec.parameters)
-    attrs["title"] = f"sweep of {spec.size} points over {keys}: {attrs['title']}"
-    attrs["history"] = attrs["history"].replace("modaltsb.run() from", "modaltsb.sweep() from",
-                                                1)
-    if ok:
-        for k, v in ok[0].items():
-            if k not in attrs and k not in _POINT_ONLY and all(
-                    k in a and _same(a[k], v) for a in ok[1:]):
-                attrs[k] = v
-    attrs.update({
-        "sweep": json.dumps(spec.to_json()),
-        "sweep_dims": " ".join(spec.dims),
-        "sweep_points": spec.size,
-        "sweep_points_failed": int(sum(1 for r in final if r is None or r.status != "ok")),
-        "sweep_points_run": n_run,
-        "sweep_points_reused": reused,
-        "sweep_reductions": stored,
-        "sweep_workers": n_workers,
-    })
-    ds.attrs.update(attrs)
-
-
-def _same(a, b) -> bool:
-    if isinstance(a, str) or isinstance(b, str):
-        return a == b
-    return bool(np.array_equal(np.asarray(a), np.asarray(b)))

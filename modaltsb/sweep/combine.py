@@ -12,20 +12,26 @@ time grid; a shorter record is NaN-padded.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 import xarray as xr
 
+from modaltsb.case import Case
+from modaltsb.results import global_attrs
 from modaltsb.sweep.point import PointResult
 from modaltsb.sweep.spec import SweepSpec
 
-__all__ = ["combine", "with_step_dim"]
+__all__ = ["combine", "with_step_dim", "sweep_attrs"]
 
 #: Coordinates kept per point even where the points agree (the layout must not depend on
 #: whether two time grids happen to coincide).
 _PER_POINT = ("time",)
+
+#: Attributes of a point's result that describe the point, not the sweep.
+_POINT_ONLY = {"title", "history", "date_created", "case", "time_grid", "source"}
 
 
 @dataclass
@@ -115,7 +121,8 @@ def combine(spec: SweepSpec, results: list[PointResult | None]) -> xr.Dataset:
     xarray.Dataset
         The summaries along ``spec.dims`` and the points' dims, with the sweep coordinates
         (``units``, ``long_name``, ``key``), ``status`` (``"ok"`` / ``"failed"``),
-        ``error`` (the failure's text, ``""`` when ok) and ``wall_time`` [s] per point.
+        ``error`` (the failure's text, ``""`` when ok), ``warnings`` (the run's warnings,
+        one per line, ``""`` for none) and ``wall_time`` [s] per point.
         No global attributes (the caller sets them).
     """
     shape = spec.shape
@@ -165,12 +172,16 @@ def combine(spec: SweepSpec, results: list[PointResult | None]) -> xr.Dataset:
     error = np.array(["" if r is None else r.error for r in results],
                      dtype=object).reshape(shape)
     wall = np.array([np.nan if r is None else r.wall_time for r in results]).reshape(shape)
+    said = np.array(["" if r is None else "\n".join(m for _, m in r.warnings) for r in results],
+                    dtype=object).reshape(shape)
     data_vars["status"] = (spec.dims, status, {"long_name": "outcome of the point: ok or "
                                                             "failed"})
     data_vars["error"] = (spec.dims, error, {"long_name": "error of a failed point "
                                                           "(ExceptionType: message)"})
     data_vars["wall_time"] = (spec.dims, wall, {"long_name": "wall time of the point's run "
                                                              "on its worker", "units": "s"})
+    data_vars["warnings"] = (spec.dims, said, {"long_name": "warnings of the point's run, one "
+                                                            "per line"})
     return xr.Dataset(data_vars, coords=coords)
 
 
@@ -180,3 +191,57 @@ def _restore(values: np.ndarray, var: _Var) -> np.ndarray:
     if var.text or var.dtype.kind not in "iub" or not np.all(np.isfinite(values)):
         return values
     return values.astype(var.dtype)
+
+
+def sweep_attrs(case: Case, spec: SweepSpec, final: list, n_run: int, reused: int,
+                stored: int, n_workers: int) -> dict:
+    """The sweep result's global attributes.
+
+    Parameters
+    ----------
+    case : Case
+        The base case.
+    spec : SweepSpec
+        The sweep.
+    final : list of PointResult or None
+        The points' results, in C order of the grid.
+    n_run, reused, stored, n_workers : int
+        Points run by this call, found in the folder, reduction cache entries computed,
+        worker processes [1].
+
+    Returns
+    -------
+    dict
+        Those of a run of the base case (``title`` prefixed with the sweep), the run
+        attributes that every ok point shares, and ``sweep``, ``sweep_dims``,
+        ``sweep_points``, ``sweep_points_failed``, ``sweep_points_run``,
+        ``sweep_points_reused``, ``sweep_reductions``, ``sweep_workers``.
+    """
+    ok = [r.summary.attrs for r in final if r is not None and r.summary is not None]
+    attrs = global_attrs(case, case.analysis.method)
+    keys = ", ".join(f"{p.key} ({len(p.values)} values)" for p in spec.parameters)
+    attrs["title"] = f"sweep of {spec.size} points over {keys}: {attrs['title']}"
+    attrs["history"] = attrs["history"].replace("modaltsb.run() from", "modaltsb.sweep() from",
+                                                1)
+    if ok:
+        for k, v in ok[0].items():
+            if k not in attrs and k not in _POINT_ONLY and all(
+                    k in a and _same(a[k], v) for a in ok[1:]):
+                attrs[k] = v
+    attrs.update({
+        "sweep": json.dumps(spec.to_json()),
+        "sweep_dims": " ".join(spec.dims),
+        "sweep_points": spec.size,
+        "sweep_points_failed": int(sum(1 for r in final if r is None or r.status != "ok")),
+        "sweep_points_run": n_run,
+        "sweep_points_reused": reused,
+        "sweep_reductions": stored,
+        "sweep_workers": n_workers,
+    })
+    return attrs
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, str) or isinstance(b, str):
+        return a == b
+    return bool(np.array_equal(np.asarray(a), np.asarray(b)))

@@ -34,7 +34,9 @@ EXAMPLES = """examples:
   modaltsb sweep --resume speed.sweep -o speed.nc     continue a sweep that was stopped
   modaltsb sweep case.toml --param bridge.n_spans=1,2,3 --scheduler tcp://10.0.0.5:8786
       on a running Dask scheduler (dask scheduler; dask worker tcp://10.0.0.5:8786)
-  modaltsb sweep --param analysis.speed_kmh=200,300 --keep time -o v.nc   with histories"""
+  modaltsb sweep --param analysis.speed_kmh=200,300 --keep time -o v.nc   with histories
+  modaltsb sweep --merge low.nc high.nc -o speed.nc
+      one sweep from two run apart (same base case and keys; one key's values split)"""
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -90,6 +92,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="run again the points that the folder records as failed")
     p.add_argument("--cache", metavar="DIR",
                    help="reduction cache folder (default: DIR/cache of the sweep folder)")
+    p.add_argument("--merge", nargs="+", metavar="SWEEP.nc",
+                   help="run nothing: merge sweep results of the same base case and swept "
+                        "keys, whose values of one key differ, into one (-o, default "
+                        "modaltsb-sweep.nc)")
     p.add_argument("--force", action="store_true", help="overwrite an existing result file")
     p.add_argument("-q", "--quiet", action="store_true",
                    help="no progress bar and no messages on standard error")
@@ -187,6 +193,8 @@ def main(args) -> int:
     from modaltsb.sweep import sweep
     from modaltsb.sweep.store import write_sweep
 
+    if getattr(args, "merge", None):
+        return _merge(args)
     case, params, keep, out, folder = _inputs(args)
     t0 = time.perf_counter()
     with _sigterm_as_interrupt():
@@ -204,5 +212,29 @@ def main(args) -> int:
         print("# failed points:")
         print("\n".join(_failed_lines(ds)))
     print(f"# wrote {written} ({time.perf_counter() - t0:.1f} s)")
+    sys.stdout.flush()
+    return 0
+
+
+def _merge(args) -> int:
+    """``modaltsb sweep --merge A.nc B.nc … [-o OUT.nc]``: no run, one file."""
+    from modaltsb.sweep.merge import merge
+    from modaltsb.sweep.store import write_sweep
+
+    options = {"case": "CASE", "overrides": "--set", "params": "--param", "resume": "--resume",
+               "keep": "--keep", "scheduler": "--scheduler", "workers": "--workers",
+               "cache": "--cache", "retry_failed": "--retry-failed"}
+    given = [shown for k, shown in options.items() if getattr(args, k, None)]
+    if given:
+        raise CaseError(f"--merge runs nothing: it takes only the result files, -o and "
+                        f"--force (got {', '.join(given)})")
+    out = check_output_path(args.output or "modaltsb-sweep.nc", args.force)
+    ds = merge(args.merge)
+    written = write_sweep(ds, out, overwrite=args.force)
+    a = ds.attrs
+    n, failed = a["sweep_points"], a["sweep_points_failed"]
+    print(f"# {a['title']}")
+    print(f"# merged {len(args.merge)} sweeps: {n} points ({n - failed} ok, {failed} failed)")
+    print(f"# wrote {written}")
     sys.stdout.flush()
     return 0

@@ -35,7 +35,7 @@ __all__ = ["Parameter", "SweepSpec", "parse_spec", "make_spec", "dim_names", "RE
 RESERVED = frozenset({"time", "step", "car", "car_name", "wheelset", "wheelset_car",
                       "wheelset_in_car", "side", "span", "pier", "sample", "component",
                       "wavenumber", "psd_time", "frequency", "mode", "status", "error",
-                      "wall_time", "point"})
+                      "wall_time", "warnings", "point"})
 
 #: Most points one sweep may hold.
 MAX_POINTS = 100_000

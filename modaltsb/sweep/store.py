@@ -24,7 +24,14 @@ from pathlib import Path
 
 import xarray as xr
 
-from modaltsb.case import Case, case_to_toml, load_case
+from modaltsb.case import (
+    Case,
+    CaseWarning,
+    IgnoredKeyWarning,
+    ModeCutoffWarning,
+    case_to_toml,
+    load_case,
+)
 from modaltsb.errors import CaseError
 from modaltsb.files import atomic_write
 from modaltsb.results import (
@@ -44,6 +51,7 @@ MANIFEST = "sweep.json"
 CASE_FILE = "case.toml"
 CACHE_FOLDER = "cache"
 _STATUS, _ERROR, _WALL = "sweep_point_status", "sweep_point_error", "sweep_point_wall_time"
+_WARNINGS = "sweep_point_warnings"
 
 
 def point_id(case: Case, keep_time: bool) -> str:
@@ -106,7 +114,8 @@ def write_point(path: Path, case: Case, result: PointResult) -> Path:
     else:
         ds = xr.Dataset(attrs=global_attrs(case, case.analysis.method))
     ds.attrs.update({_STATUS: result.status, _ERROR: result.error,
-                     _WALL: float(result.wall_time)})
+                     _WALL: float(result.wall_time),
+                     _WARNINGS: json.dumps([[c.__name__, m] for c, m in result.warnings])})
     return write_netcdf(ds, path, overwrite=True)
 
 
@@ -157,7 +166,18 @@ def read_point(path: Path) -> PointResult | None:
     error = str(ds.attrs.pop(_ERROR, ""))
     wall = float(ds.attrs.pop(_WALL, float("nan")))
     return PointResult(status, summary=ds if status == "ok" else None, error=error,
-                       wall_time=wall)
+                       wall_time=wall, warnings=_warnings(ds.attrs.pop(_WARNINGS, "[]")))
+
+
+def _warnings(text: str) -> list:
+    """A point file's warnings back as (category, message); a category this package does
+    not know (or a file written before warnings were kept: none) reads as UserWarning."""
+    known = {c.__name__: c for c in (UserWarning, RuntimeWarning, CaseWarning,
+                                     IgnoredKeyWarning, ModeCutoffWarning)}
+    try:
+        return [(known.get(str(c), UserWarning), str(m)) for c, m in json.loads(text)]
+    except (ValueError, TypeError):
+        return []
 
 
 def _write_text(path: Path, text: str) -> None:

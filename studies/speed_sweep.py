@@ -21,6 +21,7 @@ point.
 
 from __future__ import annotations
 
+import json
 import warnings
 
 import _study
@@ -113,10 +114,20 @@ def main(full: bool = False, outdir=None, overrides=None, speeds=None, folder=No
     base = _study.load(full, SMALL, _study.PAPER_PEM, overrides)
     out = _study.folder("speed_sweep", outdir)
     pieces = [open_result(p) for p in previous or ()]
-    for p, piece in zip(previous or (), pieces):
+    for p, piece in zip(previous or (), pieces):           # refused before any work
         if piece.attrs.get("case") != case_to_toml(base):
             raise CaseError(f"speed sweep: {str(p)!r} is a sweep of another case than this "
                             "one (its case attribute differs)")
+        if list(json.loads(piece.attrs.get("sweep", "{}"))) != ["analysis.speed_kmh"]:
+            raise CaseError(f"speed sweep: {str(p)!r} is not a sweep over "
+                            "analysis.speed_kmh alone")
+        failed = [f"{v:g}" for v, st in zip(piece.speed_kmh.values, piece.status.values)
+                  if st != "ok"]
+        if failed:
+            raise CaseError(f"speed sweep: {str(p)!r} records failed speeds "
+                            f"({', '.join(failed)} km/h): rerun the study without it")
+    if pieces:
+        merge(pieces)                  # overlapping previous results are refused here
     done = {float(v) for piece in pieces for v in piece.speed_kmh.values}
     todo = [v for v in speeds if v not in done]
     with warnings.catch_warnings(record=True) as caught:
@@ -131,8 +142,8 @@ def main(full: bool = False, outdir=None, overrides=None, speeds=None, folder=No
            if st != "ok"]
     if bad:
         raise RuntimeError("speed sweep: " + "; ".join(bad))
-    ds = without_zero_responses(sw)
-    files = [_study.write_dataset(ds, out / "speed_sweep.nc", base)]
+    files = [_study.write_dataset(sw, out / "speed_sweep.nc", base)]
+    ds = without_zero_responses(sw)           # the tables and figures; the file keeps all
     plots = _study.plots_module()
     if plots is not None:
         names = [r for r in STANDARD_RESPONSES if f"{r}_max" in ds
@@ -142,7 +153,7 @@ def main(full: bool = False, outdir=None, overrides=None, speeds=None, folder=No
                                      full))
     files.append(_readme(out, ds, _verdicts(ds), speeds, full, warns))
     _study.done(out, files)
-    return ds
+    return sw
 
 
 def _warnings(ds: xr.Dataset, caught) -> list[str]:

@@ -125,7 +125,7 @@ def test_speed_sweep(tmp_path):
     assert float(s.sel(speed_kmh=300.0)) > float(s.sel(speed_kmh=200.0))
 
 
-def test_speed_sweep_extends_a_previous_result(tmp_path):
+def test_speed_sweep_extends_a_previous_result(tmp_path, monkeypatch):
     first = speed_sweep.main(outdir=tmp_path / "a")
     ds = speed_sweep.main(outdir=tmp_path / "b", speeds=(250.0, 200.0),
                           previous=[tmp_path / "a" / "speed_sweep.nc"])
@@ -135,9 +135,19 @@ def test_speed_sweep_extends_a_previous_result(tmp_path):
         xr.testing.assert_identical(ds.girder_acc_z_max.sel(speed_kmh=v),
                                     first.girder_acc_z_max.sel(speed_kmh=v))
     assert "| 200 km/h | 250 km/h | 300 km/h |" in (tmp_path / "b" / "README.md").read_text()
+    import modaltsb.sweep
+
+    def no_run(*args, **kwargs):
+        raise AssertionError("the sweep ran before the refusal")
+
+    monkeypatch.setattr(modaltsb.sweep, "sweep", no_run)      # refused before any work
     with pytest.raises(CaseError, match="another case"):
         speed_sweep.main(outdir=tmp_path / "c", overrides=["analysis.dt=5e-4"],
                          previous=[tmp_path / "a" / "speed_sweep.nc"])
+    with pytest.raises(CaseError, match="holds the point speed_kmh=200"):
+        speed_sweep.main(outdir=tmp_path / "c", speeds=(350.0,),
+                         previous=[tmp_path / "a" / "speed_sweep.nc",
+                                   tmp_path / "b" / "speed_sweep.nc"])
     assert not (tmp_path / "c" / "README.md").exists()
 
 

@@ -523,6 +523,27 @@ def test_merged_pieces_are_the_sweep_over_all_values(client, tmp_path, capsys, m
         _cli(["--merge", "low.nc", "high.nc", "-o", "all.nc"])
 
 
+def test_merge_split_on_the_train_keeps_each_points_own_cars(client, tmp_path):
+    case = modaltsb.load_case(overrides=CAR)
+    trains = [["trailer"], ["trailer", "motor"], ["motor", "trailer"]]
+    ref = sweep(case, {"train.cars": trains}, client=client, progress=False)
+    first = sweep(case, {"train.cars": trains[:2]}, client=client, progress=False)
+    second = sweep(case, {"train.cars": trains[2:]}, client=client, progress=False)
+    # within the first piece the one-car train has no car 2: car_name is per point
+    assert first.car_name.dims == ("cars", "car")
+    assert first.car_name.values.tolist() == [["trailer", ""], ["trailer", "motor"]]
+    ds = merge([first, second])
+    assert ds.car_name.values.tolist() == ref.car_name.values.tolist() == \
+        [["trailer", ""], ["trailer", "motor"], ["motor", "trailer"]]
+    for name in ref.coords:
+        xr.testing.assert_identical(ds[name], ref[name])
+    record = ["wall_time", "status", "error", "warnings"]
+    xr.testing.assert_allclose(ds.drop_vars(record), ref.drop_vars(record), rtol=1e-12,
+                               atol=0)
+    for name in ref.variables:
+        assert ds[name].dtype.kind == ref[name].dtype.kind, name
+
+
 def test_merge_refuses_pieces_that_are_not_one_sweep(client, tmp_path):
     case = modaltsb.load_case(overrides=LOADS)
     one = sweep(case, {"analysis.speed_kmh": [200.0]}, client=client, progress=False)
@@ -534,6 +555,16 @@ def test_merge_refuses_pieces_that_are_not_one_sweep(client, tmp_path):
     spans = sweep(case, {"bridge.n_spans": [1]}, client=client, progress=False)
     grid = sweep(case, {"analysis.speed_kmh": [300.0], "bridge.n_spans": [2]}, client=client,
                  progress=False)
+    grid3 = sweep(case, {"analysis.speed_kmh": [250.0], "bridge.n_spans": [2, 1]},
+                  client=client, progress=False)
+    grid4 = sweep(case, {"analysis.speed_kmh": [200.0], "bridge.n_spans": [1, 2]},
+                  client=client, progress=False)
+    both = merge([grid3, grid4])           # the same n_spans in another order: one key
+    assert list(both.speed_kmh.values) == [200.0, 250.0]
+    assert list(both.n_spans.values) == [2, 1]                # the first piece's order
+    np.testing.assert_array_equal(both.girder_acc_z_max.sel(speed_kmh=200.0).values,
+                                  grid4.girder_acc_z_max.sel(speed_kmh=200.0)
+                                  .sel(n_spans=[2, 1]).values)
     grid2 = grid.copy()
     grid2.attrs["sweep"] = json.dumps({"analysis.speed_kmh": [350.0], "bridge.n_spans": [1]})
     with blas_threads():
@@ -551,6 +582,10 @@ def test_merge_refuses_pieces_that_are_not_one_sweep(client, tmp_path):
         merge([grid, grid2])
     with pytest.raises(CaseError, match="is not a sweep result"):
         merge([one, run])
+    with pytest.raises(CaseError, match="speed_kmh coordinate does not follow"):
+        merge([one.assign_coords(speed_kmh=[300.0]), two])       # relabelled by hand
+    with pytest.raises(CaseError, match="speed_kmh coordinate does not follow"):
+        merge([two.sortby("speed_kmh")])                          # sorted after the sweep
     with pytest.raises(CaseError, match="does not exist"):
         merge([one, tmp_path / "missing.nc"])
     with pytest.raises(CaseError, match="no sweep results"):

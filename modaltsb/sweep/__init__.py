@@ -151,7 +151,8 @@ def sweep(case: Case, params: Mapping[str, Any], client=None, folder=None, *,
         ``sweep`` (the swept keys and values as JSON), ``sweep_dims``, ``sweep_points``,
         ``sweep_points_failed``, ``sweep_points_run`` (run by this call),
         ``sweep_points_reused`` (found in the folder), ``sweep_reductions`` (reduction
-        cache entries computed by this call) and ``sweep_workers``.
+        cache entries computed by this call), ``sweep_workers`` and ``sweep_keep``
+        (``"time"`` with ``keep``, else ``""``).
 
     Raises
     ------
@@ -187,7 +188,7 @@ def sweep(case: Case, params: Mapping[str, Any], client=None, folder=None, *,
                  for r, p in zip(plan.results, plan.paths)]
         ds = combine(spec, final)
     ds.attrs.update(sweep_attrs(case, spec, final, len(plan.tasks), plan.reused, stored,
-                                n_workers))
+                                n_workers, keep_time))
     return ds
 
 

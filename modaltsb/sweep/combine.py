@@ -3,11 +3,12 @@
 Each variable of the points' summaries gets the sweep dims in front of its own.  Where a
 swept key changes a dim's size (``bridge.n_spans`` → ``span``, the train → ``wheelset``),
 the dim holds the union of the points' coordinates (an outer join) and a point's missing
-entries are NaN (``""`` for text).  A non-index coordinate that agrees between all points
-where they have it stays a coordinate of its own dims; one that differs (``car_name`` when
-the train is swept) gets the sweep dims too.  Time histories (``keep_time``) lie along a
-``step`` dim (0, 1, …) with a ``time`` coordinate per point, since each point has its own
-time grid; a shorter record is NaN-padded.
+entries are NaN (``""`` for text).  A non-index coordinate that every point has whole and
+the same stays a coordinate of its own dims; one that differs (``car_name`` when the train
+is swept) or that some points have only in part (an outer join) gets the sweep dims too.
+Time histories (``keep_time``) lie along a ``step`` dim (0, 1, …) with a ``time``
+coordinate per point, since each point has its own time grid; a shorter record is
+NaN-padded.
 """
 
 from __future__ import annotations
@@ -98,10 +99,16 @@ def _positions(ds: xr.Dataset, dims: tuple, union: dict) -> tuple:
 
 
 def _agree(arr: np.ndarray, text: bool) -> np.ndarray | None:
-    """``arr`` (point, …): the one value per element on which all points that have it
-    agree, or None where two points differ."""
+    """``arr`` (point, …) over the points that have a summary: the one value per element
+    on which all points agree, or None where two points differ or where some points have
+    an element that others lack (an outer join: the coordinate then keeps the sweep dims,
+    so that each point's own entries, and its padding, stay its own)."""
+    if arr.shape[0] == 0:
+        return None
     missing = (arr == "") if text else np.isnan(arr)
-    first = np.take_along_axis(arr, np.argmax(~missing, axis=0)[None], axis=0)[0]
+    if not bool((missing.all(axis=0) | (~missing).all(axis=0)).all()):
+        return None
+    first = arr[0]
     return first if bool((missing | (arr == first[None])).all()) else None
 
 
@@ -149,6 +156,7 @@ def combine(spec: SweepSpec, results: list[PointResult | None]) -> xr.Dataset:
             values = np.asarray(ds[name].values)
             pos = _positions(ds, variables[name].dims, union)
             arrays[name][tuple(idx) + np.ix_(*pos)] = values
+    have = np.array([s is not None for s in summaries], dtype=bool)
     data_vars, coords = {}, {}
     for d, values in union.items():
         attrs = next(dict(ds[d].attrs) for ds in present if d in ds.indexes)
@@ -157,7 +165,7 @@ def combine(spec: SweepSpec, results: list[PointResult | None]) -> xr.Dataset:
         arr = arrays[name]
         if var.coord:
             one = None if name in _PER_POINT else \
-                _agree(arr.reshape((-1,) + arr.shape[len(shape):]), var.text)
+                _agree(arr.reshape((-1,) + arr.shape[len(shape):])[have], var.text)
             coords[name] = ((spec.dims + var.dims, arr, var.attrs) if one is None
                             else (var.dims, _restore(one, var), var.attrs))
         else:
@@ -194,7 +202,7 @@ def _restore(values: np.ndarray, var: _Var) -> np.ndarray:
 
 
 def sweep_attrs(case: Case, spec: SweepSpec, final: list, n_run: int, reused: int,
-                stored: int, n_workers: int) -> dict:
+                stored: int, n_workers: int, keep_time: bool = False) -> dict:
     """The sweep result's global attributes.
 
     Parameters
@@ -208,6 +216,8 @@ def sweep_attrs(case: Case, spec: SweepSpec, final: list, n_run: int, reused: in
     n_run, reused, stored, n_workers : int
         Points run by this call, found in the folder, reduction cache entries computed,
         worker processes [1].
+    keep_time : bool
+        Whether the points keep their time histories.
 
     Returns
     -------
@@ -215,7 +225,8 @@ def sweep_attrs(case: Case, spec: SweepSpec, final: list, n_run: int, reused: in
         Those of a run of the base case (``title`` prefixed with the sweep), the run
         attributes that every ok point shares, and ``sweep``, ``sweep_dims``,
         ``sweep_points``, ``sweep_points_failed``, ``sweep_points_run``,
-        ``sweep_points_reused``, ``sweep_reductions``, ``sweep_workers``.
+        ``sweep_points_reused``, ``sweep_reductions``, ``sweep_workers``, ``sweep_keep``
+        (``"time"`` or ``""``).
     """
     ok = [r.summary.attrs for r in final if r is not None and r.summary is not None]
     attrs = global_attrs(case, case.analysis.method)
@@ -237,6 +248,7 @@ def sweep_attrs(case: Case, spec: SweepSpec, final: list, n_run: int, reused: in
         "sweep_points_reused": reused,
         "sweep_reductions": stored,
         "sweep_workers": n_workers,
+        "sweep_keep": "time" if keep_time else "",
     })
     return attrs
 

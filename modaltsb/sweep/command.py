@@ -225,6 +225,8 @@ def _merge(args) -> int:
                "keep": "--keep", "scheduler": "--scheduler", "workers": "--workers",
                "cache": "--cache", "retry_failed": "--retry-failed"}
     given = [shown for k, shown in options.items() if getattr(args, k, None)]
+    if getattr(args, "errors", "record") != "record":
+        given.append(f"--errors {args.errors}")
     if given:
         raise CaseError(f"--merge runs nothing: it takes only the result files, -o and "
                         f"--force (got {', '.join(given)})")
@@ -235,6 +237,9 @@ def _merge(args) -> int:
     n, failed = a["sweep_points"], a["sweep_points_failed"]
     print(f"# {a['title']}")
     print(f"# merged {len(args.merge)} sweeps: {n} points ({n - failed} ok, {failed} failed)")
+    if failed:
+        print("# failed points:")
+        print("\n".join(_failed_lines(ds)))
     print(f"# wrote {written}")
     sys.stdout.flush()
     return 0

@@ -68,6 +68,8 @@ def merge(pieces: Iterable) -> xr.Dataset:
     spec = make_spec(case, params)
     results: list = [None] * spec.size
     for ds, name in zip(datasets, names):
+        _check_layout(ds, name, case)
+    for ds, name in zip(datasets, names):
         for index, point in _points(ds):
             flat = int(np.ravel_multi_index(
                 tuple(p.values.index(v) for p, v in zip(spec.parameters, index)), spec.shape))
@@ -81,7 +83,8 @@ def merge(pieces: Iterable) -> xr.Dataset:
                         sum(int(d.attrs.get("sweep_points_run", 0)) for d in datasets),
                         sum(int(d.attrs.get("sweep_points_reused", 0)) for d in datasets),
                         sum(int(d.attrs.get("sweep_reductions", 0)) for d in datasets),
-                        max(int(d.attrs.get("sweep_workers", 0)) for d in datasets))
+                        max(int(d.attrs.get("sweep_workers", 0)) for d in datasets),
+                        _keeps_time(datasets[0]))
     line = attrs["history"].replace("modaltsb.sweep() from", "modaltsb.sweep.merge() from", 1)
     attrs["history"] = "\n".join([*(str(d.attrs.get("history", "")) for d in datasets), line])
     attrs["sweep_merged"] = f"{len(datasets)} sweeps: " + "; ".join(
@@ -134,16 +137,31 @@ def _base(datasets, names) -> tuple[dict, list[str]]:
             k = diff[0]
             raise CaseError(f"merge: {name} has another base case than {names[0]}: {k} = "
                             f"{other.get(k)!r} against {first.get(k)!r}")
-        if ("step" in ds.dims) != ("step" in datasets[0].dims):
+        if _keeps_time(ds) != _keeps_time(datasets[0]):
             raise CaseError(f"merge: {name} and {names[0]} differ in keeping time "
                             "histories (keep = time): keep them in all pieces or in none")
     return cases[0], keys[0]
 
 
+def _keeps_time(ds: xr.Dataset) -> bool:
+    """Whether a sweep result keeps time histories (its ``sweep_keep``; older files: a
+    ``step`` dim)."""
+    if "sweep_keep" in ds.attrs:
+        return "time" in str(ds.attrs["sweep_keep"]).split()
+    return "step" in ds.dims
+
+
+def _same_values(a: list, b: list) -> bool:
+    """The same values of a swept key, in any order."""
+    return sorted(json.dumps(x, sort_keys=True) for x in a) == \
+        sorted(json.dumps(x, sort_keys=True) for x in b)
+
+
 def _params(datasets, names, keys) -> dict:
     """The merged sweep's values: the union along the one key whose values differ."""
     values = [json.loads(ds.attrs["sweep"]) for ds in datasets]
-    differ = [k for k in keys if any(v[k] != values[0][k] for v in values[1:])]
+    differ = [k for k in keys if any(not _same_values(v[k], values[0][k])
+                                     for v in values[1:])]
     if len(differ) > 1:
         raise CaseError(f"merge: the pieces differ in the values of {', '.join(differ)}: "
                         "only one swept key's values may differ between the pieces")
@@ -159,6 +177,28 @@ def _params(datasets, names, keys) -> dict:
     return params
 
 
+def _check_layout(ds: xr.Dataset, name: str, case) -> None:
+    """Refuse a piece whose sweep coordinates do not follow its ``sweep`` attribute (a
+    result sorted, subset or relabelled after the sweep): its points would be misread."""
+    spec = make_spec(case, json.loads(ds.attrs["sweep"]))
+    if tuple(ds.attrs["sweep_dims"].split()) != spec.dims:
+        raise CaseError(f"merge: {name}: its sweep_dims {ds.attrs['sweep_dims']!r} do not "
+                        f"follow its sweep attribute ({' '.join(spec.dims)})")
+    for p in spec.parameters:
+        got = np.asarray(ds[p.dim].values) if p.dim in ds.dims else None
+        want = p.coordinate()
+        if got is None or got.shape != want.shape or \
+                [str(x) for x in got] != [str(x) for x in want]:
+            raise CaseError(f"merge: {name}: its {p.dim} coordinate does not follow its "
+                            f"'sweep' attribute {list(p.values)} (sorted, subset or "
+                            "relabelled after the sweep?): merge sweep results as the sweep "
+                            "wrote them")
+    for v in _PER_POINT_RECORD:
+        if v in ds and ds[v].dims != spec.dims:
+            raise CaseError(f"merge: {name}: its {v} has dims {ds[v].dims}, not the sweep "
+                            f"dims {spec.dims}")
+
+
 def _points(ds: xr.Dataset):
     """(values of the swept keys, PointResult) of each point of a sweep result."""
     spec = json.loads(ds.attrs["sweep"])
@@ -168,10 +208,10 @@ def _points(ds: xr.Dataset):
     for index in np.ndindex(*(len(v) for v in spec.values())):
         at = dict(zip(dims, index))
         values = tuple(v[i] for v, i in zip(spec.values(), index))
-        status = str(ds["status"].values[index]) if "status" in ds else "ok"
-        error = str(ds["error"].values[index]) if "error" in ds else ""
-        wall = float(ds["wall_time"].values[index]) if "wall_time" in ds else float("nan")
-        said = str(ds["warnings"].values[index]) if "warnings" in ds else ""
+        status = str(ds["status"].isel(at).item()) if "status" in ds else "ok"
+        error = str(ds["error"].isel(at).item()) if "error" in ds else ""
+        wall = float(ds["wall_time"].isel(at).item()) if "wall_time" in ds else float("nan")
+        said = str(ds["warnings"].isel(at).item()) if "warnings" in ds else ""
         point = None
         if status == "ok":
             point = summary.isel(at).drop_vars(dims, errors="ignore")

@@ -204,16 +204,22 @@ def main(args) -> int:
     written = write_sweep(ds, out, overwrite=args.force)
     a = ds.attrs
     n, failed = a["sweep_points"], a["sweep_points_failed"]
-    print(f"# {a['title']}")
-    print(f"# points: {n} ({n - failed} ok, {failed} failed); run now {a['sweep_points_run']}, "
-          f"found in {str(folder)!r} {a['sweep_points_reused']}; reductions computed "
-          f"{a['sweep_reductions']}; {a['sweep_workers']} workers")
-    if failed:
+    _report(ds, f"# points: {n} ({n - failed} ok, {failed} failed); run now "
+                f"{a['sweep_points_run']}, found in {str(folder)!r} {a['sweep_points_reused']}; "
+                f"reductions computed {a['sweep_reductions']}; {a['sweep_workers']} workers",
+            f"# wrote {written} ({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+def _report(ds, counts: str, wrote: str) -> None:
+    """The title, the counts, each failed point with its error, the file written."""
+    print(f"# {ds.attrs['title']}")
+    print(counts)
+    if ds.attrs["sweep_points_failed"]:
         print("# failed points:")
         print("\n".join(_failed_lines(ds)))
-    print(f"# wrote {written} ({time.perf_counter() - t0:.1f} s)")
+    print(wrote)
     sys.stdout.flush()
-    return 0
 
 
 def _merge(args) -> int:
@@ -233,13 +239,7 @@ def _merge(args) -> int:
     out = check_output_path(args.output or "modaltsb-sweep.nc", args.force)
     ds = merge(args.merge)
     written = write_sweep(ds, out, overwrite=args.force)
-    a = ds.attrs
-    n, failed = a["sweep_points"], a["sweep_points_failed"]
-    print(f"# {a['title']}")
-    print(f"# merged {len(args.merge)} sweeps: {n} points ({n - failed} ok, {failed} failed)")
-    if failed:
-        print("# failed points:")
-        print("\n".join(_failed_lines(ds)))
-    print(f"# wrote {written}")
-    sys.stdout.flush()
+    n, failed = ds.attrs["sweep_points"], ds.attrs["sweep_points_failed"]
+    _report(ds, f"# merged {len(args.merge)} sweeps: {n} points ({n - failed} ok, {failed} "
+                "failed)", f"# wrote {written}")
     return 0

@@ -131,6 +131,7 @@ def test_speed_sweep_extends_a_previous_result(tmp_path, monkeypatch):
                           previous=[tmp_path / "a" / "speed_sweep.nc"])
     assert list(ds.speed_kmh.values) == [200.0, 250.0, 300.0]
     assert ds.attrs["sweep_points_run"] == 3          # 2 in the first call, 1 now
+    assert " at 200-300 km/h" in ds.attrs["title"]     # the speeds swept, not the base's
     for v in (200.0, 300.0):                          # the earlier points, unchanged
         xr.testing.assert_identical(ds.girder_acc_z_max.sel(speed_kmh=v),
                                     first.girder_acc_z_max.sel(speed_kmh=v))

@@ -509,6 +509,8 @@ def test_merged_pieces_are_the_sweep_over_all_values(client, tmp_path, capsys, m
     assert len(a["history"].splitlines()) == 3 and "modaltsb.sweep.merge()" in a["history"]
     assert a["title"].startswith("sweep of 8 points over analysis.speed_kmh (4 values), "
                                  "bridge.n_spans (2 values)")
+    # the words the points differ in are given as their range (the refused -5 is no point)
+    assert "1-3 × 20 m" in a["title"] and a["title"].endswith("at 200-300 km/h")
     # the command line: no run, one file
     monkeypatch.chdir(tmp_path)
     write_sweep(high, tmp_path / "high.nc")

@@ -231,7 +231,8 @@ def sweep_attrs(case: Case, spec: SweepSpec, final: list, n_run: int, reused: in
     ok = [r.summary.attrs for r in final if r is not None and r.summary is not None]
     attrs = global_attrs(case, case.analysis.method)
     keys = ", ".join(f"{p.key} ({len(p.values)} values)" for p in spec.parameters)
-    attrs["title"] = f"sweep of {spec.size} points over {keys}: {attrs['title']}"
+    attrs["title"] = f"sweep of {spec.size} points over {keys}: " + \
+        (_sweep_title(case, spec) or f"{attrs['title']} (the base case)")
     attrs["history"] = attrs["history"].replace("modaltsb.run() from", "modaltsb.sweep() from",
                                                 1)
     if ok:
@@ -251,6 +252,42 @@ def sweep_attrs(case: Case, spec: SweepSpec, final: list, n_run: int, reused: in
         "sweep_keep": "time" if keep_time else "",
     })
     return attrs
+
+
+def _sweep_title(case: Case, spec: SweepSpec) -> str | None:
+    """The points' titles (:func:`modaltsb.results.case_title`) made one: the words that
+    differ between points given as their range (numbers: ``200-350 km/h``) or their values
+    (``a/b``); None where the titles do not line up word for word (or no point's case is
+    valid)."""
+    from modaltsb.errors import CaseError
+    from modaltsb.results import case_title
+
+    titles = []
+    for index in spec.indices():
+        try:
+            titles.append(case_title(case.replace(spec.overrides(index)),
+                                     case.analysis.method).split(" "))
+        except CaseError:                 # a value the case refuses: that point failed
+            continue
+    if not titles or len({len(t) for t in titles}) != 1:
+        return None
+    words = []
+    for column in zip(*titles):
+        values = list(dict.fromkeys(column))
+        if len(values) == 1:
+            words.append(values[0])
+            continue
+        cores = [w.rstrip(",;:)") for w in values]
+        tails = {w[len(c):] for w, c in zip(values, cores)}
+        try:
+            numbers = [float(c) for c in cores]
+        except ValueError:
+            numbers = None
+        if numbers is not None and len(tails) == 1:
+            words.append(f"{min(numbers):g}-{max(numbers):g}{tails.pop()}")
+        else:
+            words.append("/".join(values))
+    return " ".join(words)
 
 
 def _same(a, b) -> bool:

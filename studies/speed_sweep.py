@@ -126,18 +126,18 @@ def main(full: bool = False, outdir=None, overrides=None, speeds=None, folder=No
         if failed:
             raise CaseError(f"speed sweep: {str(p)!r} records failed speeds "
                             f"({', '.join(failed)} km/h): rerun the study without it")
-    if pieces:
-        merge(pieces)                  # overlapping previous results are refused here
+    merged = merge(pieces) if pieces else None   # overlapping previous files refused here
     done = {float(v) for piece in pieces for v in piece.speed_kmh.values}
     todo = [v for v in speeds if v not in done]
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        if todo:
-            pieces.append(sweep(base, {"analysis.speed_kmh": todo}, folder=folder,
-                                workers=workers, progress=False))
-    sw = merge(pieces) if previous else pieces[0]
+    sw = merged
+    if todo:
+        with warnings.catch_warnings():       # the points keep theirs (sw.warnings)
+            warnings.simplefilter("ignore")
+            new = sweep(base, {"analysis.speed_kmh": todo}, folder=folder, workers=workers,
+                        progress=False)
+        sw = merge([*pieces, new]) if pieces else new
     speeds = [float(v) for v in sw.speed_kmh.values]
-    warns = _warnings(sw, caught)
+    warns = _warnings(sw)
     bad = [f"{v:g} km/h: {e}" for v, st, e in zip(speeds, sw.status.values, sw.error.values)
            if st != "ok"]
     if bad:
@@ -156,11 +156,9 @@ def main(full: bool = False, outdir=None, overrides=None, speeds=None, folder=No
     return sw
 
 
-def _warnings(ds: xr.Dataset, caught) -> list[str]:
+def _warnings(ds: xr.Dataset) -> list[str]:
     """The warnings of the points (the sweep's ``warnings``, reused points too), each
-    with its speed; the warnings caught in this call where the sweep has none."""
-    if "warnings" not in ds:
-        return sorted({" ".join(str(w.message).split()) for w in caught})
+    with its speed."""
     return [f"{' '.join(m.split())} ({v:g} km/h)"
             for v, text in zip(ds.speed_kmh.values, ds.warnings.values)
             for m in str(text).splitlines()]

@@ -25,6 +25,7 @@ import xarray as xr
 from modaltsb.cache import check_folder as check_cache_folder
 from modaltsb.case import Case
 from modaltsb.errors import CaseError
+from modaltsb.results import case_title
 from modaltsb.sweep.combine import combine, sweep_attrs
 from modaltsb.sweep.command import add_parser, main
 from modaltsb.sweep.engine import (
@@ -187,8 +188,8 @@ def sweep(case: Case, params: Mapping[str, Any], client=None, folder=None, *,
         final = [r if p is None or r is not None else _read(p)
                  for r, p in zip(plan.results, plan.paths)]
         ds = combine(spec, final)
-    ds.attrs.update(sweep_attrs(case, spec, final, len(plan.tasks), plan.reused, stored,
-                                n_workers, keep_time))
+    ds.attrs.update(sweep_attrs(case, spec, final, plan.titles, len(plan.tasks), plan.reused,
+                                stored, n_workers, keep_time))
     return ds
 
 
@@ -197,12 +198,14 @@ class _Plan:
     """The points of a sweep: their files, which to run, and those already known.
 
     ``results[k]`` is set for a point known without a file (a value the case refuses, or
-    lost on the cluster); ``paths[k]`` is the file of every point with a valid case."""
+    lost on the cluster); ``paths[k]`` is the file of every point with a valid case, and
+    ``titles`` the titles of those cases (:func:`modaltsb.results.case_title`)."""
 
     root: Path
     results: list
     paths: list
     tasks: list
+    titles: list
 
     @property
     def reused(self) -> int:
@@ -221,7 +224,7 @@ def _read(path: Path) -> PointResult:
 def _plan(case, spec: SweepSpec, root: Path, keep_time: bool, errors: str,
           retry_failed: bool) -> _Plan:
     """Point cases, files, and the points to run (the others are in the folder)."""
-    plan = _Plan(root, [None] * spec.size, [None] * spec.size, [])
+    plan = _Plan(root, [None] * spec.size, [None] * spec.size, [], [])
     for flat, index in enumerate(spec.indices()):
         try:
             pc = point_case(case, spec.overrides(index))
@@ -230,6 +233,7 @@ def _plan(case, spec: SweepSpec, root: Path, keep_time: bool, errors: str,
                 raise
             plan.results[flat] = PointResult("failed", error=error_text(exc), exception=exc)
             continue
+        plan.titles.append(case_title(pc, pc.analysis.method))
         path = plan.paths[flat] = point_path(root, point_id(pc, keep_time))
         status = point_status(path)
         if status == "ok" or (status == "failed" and not retry_failed):

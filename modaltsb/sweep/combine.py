@@ -21,11 +21,12 @@ import pandas as pd
 import xarray as xr
 
 from modaltsb.case import Case
-from modaltsb.results import global_attrs
+from modaltsb.errors import CaseError
+from modaltsb.results import case_title, global_attrs
 from modaltsb.sweep.point import PointResult
 from modaltsb.sweep.spec import SweepSpec
 
-__all__ = ["combine", "with_step_dim", "sweep_attrs"]
+__all__ = ["combine", "with_step_dim", "sweep_attrs", "point_titles"]
 
 #: Coordinates kept per point even where the points agree (the layout must not depend on
 #: whether two time grids happen to coincide).
@@ -201,8 +202,8 @@ def _restore(values: np.ndarray, var: _Var) -> np.ndarray:
     return values.astype(var.dtype)
 
 
-def sweep_attrs(case: Case, spec: SweepSpec, final: list, n_run: int, reused: int,
-                stored: int, n_workers: int, keep_time: bool = False) -> dict:
+def sweep_attrs(case: Case, spec: SweepSpec, final: list, titles: list[str], n_run: int,
+                reused: int, stored: int, n_workers: int, keep_time: bool = False) -> dict:
     """The sweep result's global attributes.
 
     Parameters
@@ -213,6 +214,8 @@ def sweep_attrs(case: Case, spec: SweepSpec, final: list, n_run: int, reused: in
         The sweep.
     final : list of PointResult or None
         The points' results, in C order of the grid.
+    titles : list of str
+        The titles of the points whose case is valid (:func:`point_titles`).
     n_run, reused, stored, n_workers : int
         Points run by this call, found in the folder, reduction cache entries computed,
         worker processes [1].
@@ -232,7 +235,7 @@ def sweep_attrs(case: Case, spec: SweepSpec, final: list, n_run: int, reused: in
     attrs = global_attrs(case, case.analysis.method)
     keys = ", ".join(f"{p.key} ({len(p.values)} values)" for p in spec.parameters)
     attrs["title"] = f"sweep of {spec.size} points over {keys}: " + \
-        (_sweep_title(case, spec) or f"{attrs['title']} (the base case)")
+        (_sweep_title(titles) or f"{attrs['title']} (the base case)")
     attrs["history"] = attrs["history"].replace("modaltsb.run() from", "modaltsb.sweep() from",
                                                 1)
     if ok:
@@ -254,21 +257,36 @@ def sweep_attrs(case: Case, spec: SweepSpec, final: list, n_run: int, reused: in
     return attrs
 
 
-def _sweep_title(case: Case, spec: SweepSpec) -> str | None:
-    """The points' titles (:func:`modaltsb.results.case_title`) made one: the words that
-    differ between points given as their range (numbers: ``200-350 km/h``) or their values
-    (``a/b``); None where the titles do not line up word for word (or no point's case is
-    valid)."""
-    from modaltsb.errors import CaseError
-    from modaltsb.results import case_title
+def point_titles(case: Case, spec: SweepSpec) -> list[str]:
+    """The titles (:func:`modaltsb.results.case_title`) of the points whose case is valid.
 
+    Parameters
+    ----------
+    case : Case
+        The base case.
+    spec : SweepSpec
+        The sweep.
+
+    Returns
+    -------
+    list of str
+        One per point in C order, leaving out the values the case refuses.
+    """
     titles = []
     for index in spec.indices():
         try:
-            titles.append(case_title(case.replace(spec.overrides(index)),
-                                     case.analysis.method).split(" "))
+            pc = case.replace(spec.overrides(index))
         except CaseError:                 # a value the case refuses: that point failed
             continue
+        titles.append(case_title(pc, pc.analysis.method))
+    return titles
+
+
+def _sweep_title(texts: list[str]) -> str | None:
+    """The points' titles made one: the words that differ between points given as their
+    range (numbers: ``200-350 km/h``) or their values (``a/b``); None where the titles do
+    not line up word for word (or there are none)."""
+    titles = [t.split(" ") for t in texts]
     if not titles or len({len(t) for t in titles}) != 1:
         return None
     words = []

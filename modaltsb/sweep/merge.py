@@ -25,7 +25,7 @@ import xarray as xr
 from modaltsb.case import dotted_overrides, load_case
 from modaltsb.errors import CaseError
 from modaltsb.results import open_result
-from modaltsb.sweep.combine import combine, sweep_attrs
+from modaltsb.sweep.combine import combine, point_titles, sweep_attrs
 from modaltsb.sweep.point import PointResult
 from modaltsb.sweep.spec import make_spec
 
@@ -79,7 +79,7 @@ def merge(pieces: Iterable) -> xr.Dataset:
                                 "earlier piece holds already: the pieces must not overlap")
             results[flat] = point
     ds = combine(spec, results)
-    attrs = sweep_attrs(case, spec, results,
+    attrs = sweep_attrs(case, spec, results, point_titles(case, spec),
                         sum(int(d.attrs.get("sweep_points_run", 0)) for d in datasets),
                         sum(int(d.attrs.get("sweep_points_reused", 0)) for d in datasets),
                         sum(int(d.attrs.get("sweep_reductions", 0)) for d in datasets),

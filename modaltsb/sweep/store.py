@@ -52,6 +52,9 @@ CASE_FILE = "case.toml"
 CACHE_FOLDER = "cache"
 _STATUS, _ERROR, _WALL = "sweep_point_status", "sweep_point_error", "sweep_point_wall_time"
 _WARNINGS = "sweep_point_warnings"
+#: The warning categories a point file's warnings are read back as, by name.
+_CATEGORIES = {c.__name__: c for c in (UserWarning, RuntimeWarning, CaseWarning,
+                                       IgnoredKeyWarning, ModeCutoffWarning)}
 
 
 def point_id(case: Case, keep_time: bool) -> str:
@@ -172,10 +175,8 @@ def read_point(path: Path) -> PointResult | None:
 def _warnings(text: str) -> list:
     """A point file's warnings back as (category, message); a category this package does
     not know (or a file written before warnings were kept: none) reads as UserWarning."""
-    known = {c.__name__: c for c in (UserWarning, RuntimeWarning, CaseWarning,
-                                     IgnoredKeyWarning, ModeCutoffWarning)}
     try:
-        return [(known.get(str(c), UserWarning), str(m)) for c, m in json.loads(text)]
+        return [(_CATEGORIES.get(str(c), UserWarning), str(m)) for c, m in json.loads(text)]
     except (ValueError, TypeError):
         return []
 

@@ -14,6 +14,7 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 
+from modaltsb.solvers.simd import store8, tile1, tile4, zero8
 from modaltsb.solvers.system import spmm
 
 __all__ = ["internal_force", "predict_in_place", "predict_internal", "correct_in_place"]
@@ -52,10 +53,12 @@ def _predict_internal(Kp, Ki, Kx, Cp, Ci, Cx, u, v, a, c_uv, c_ua, c_va, rows,
     i of the result goes to row ``rows[i]`` of w, held in chunks of columns (n_ch, n, m):
     columns c0 … c0 + m − 1 in w[c0 // m] (the staged solves' layout,
     :mod:`modaltsb.solvers.triangular`; padding columns past k are set to 0).  A plain
-    (n, k) result is w of one chunk with rows = 0 … n − 1."""
+    (n, k) result is w of one chunk with rows = 0 … n − 1.  Each row's columns are summed
+    in register tiles of 32 and 8 columns (:mod:`modaltsb.solvers.simd`), the rest one by
+    one: the sums of a loop over the columns per nonzero, bit for bit."""
     n, k = u.shape
     n_ch, _, m = w.shape
-    acc = np.empty(k)
+    fu, fv, fw = u.reshape(-1), v.reshape(-1), w.reshape(-1)
     done = 0                          # rows predicted: 0 … done − 1
     for i in range(n):
         last = -1
@@ -66,27 +69,36 @@ def _predict_internal(Kp, Ki, Kx, Cp, Ci, Cx, u, v, a, c_uv, c_ua, c_va, rows,
         while done <= last:
             _predict(u[done], v[done], a[done], c_uv, c_ua, c_va)
             done += 1
-        for c in range(k):
-            acc[c] = 0.0
-        for q in range(Kp[i], Kp[i + 1]):
-            j = Ki[q]
-            x = Kx[q]
-            for c in range(k):
-                acc[c] -= x * u[j, c]
-        for q in range(Cp[i], Cp[i + 1]):
-            j = Ci[q]
-            x = Cx[q]
-            for c in range(k):
-                acc[c] -= x * v[j, c]
-        r = rows[i]
-        for ch in range(n_ch):
+        k0, k1, q0, q1 = Kp[i], Kp[i + 1], Cp[i], Cp[i + 1]
+        for ch in range(n_ch):       # row i's columns of each chunk, in register tiles
             c0 = ch * m
             mm = min(m, k - c0)
-            dst = w[ch, r]
-            for c in range(mm):
-                dst[c] = acc[c0 + c]
-            for c in range(mm, m):
-                dst[c] = 0.0
+            out = (ch * n + rows[i]) * m
+            t = 0
+            while t + 32 <= mm:
+                z = zero8()
+                s0, s1, s2, s3 = tile4(z, z, z, z, Ki, Kx, k0, k1, fu, k, c0 + t)
+                s0, s1, s2, s3 = tile4(s0, s1, s2, s3, Ci, Cx, q0, q1, fv, k, c0 + t)
+                store8(fw, out + t, s0)
+                store8(fw, out + t + 8, s1)
+                store8(fw, out + t + 16, s2)
+                store8(fw, out + t + 24, s3)
+                t += 32
+            while t + 8 <= mm:
+                s0 = tile1(zero8(), Ki, Kx, k0, k1, fu, k, c0 + t)
+                store8(fw, out + t, tile1(s0, Ci, Cx, q0, q1, fv, k, c0 + t))
+                t += 8
+            while t < mm:
+                acc = 0.0
+                for q in range(k0, k1):
+                    acc -= Kx[q] * fu[Ki[q] * k + c0 + t]
+                for q in range(q0, q1):
+                    acc -= Cx[q] * fv[Ci[q] * k + c0 + t]
+                fw[out + t] = acc
+                t += 1
+            while t < m:
+                fw[out + t] = 0.0
+                t += 1
     while done < n:
         _predict(u[done], v[done], a[done], c_uv, c_ua, c_va)
         done += 1

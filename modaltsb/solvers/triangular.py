@@ -19,16 +19,48 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from modaltsb.solvers.simd import WIDTH, load8, mul8, store8, sub8, sub_mul8, tile1, tile4
+
 __all__ = ["CHUNK", "TriangularFactor", "StagedSolve", "sparse_spd_lu"]
 
 #: Columns per sweep of the substitutions (real columns: a complex one counts twice).
 CHUNK = 128
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _solve_row(Tp, Ti, Tx, d, i, src, dst, m, scale):  # pragma: no cover
+    """Row i of a substitution on flat (n, m) rows, m a multiple of 8, in register tiles:
+    dst[i] = (src[i] − Σ_p T[i, p] dst[Ti[p]]) · d (times d only with ``scale``)."""
+    p0, p1 = Tp[i], Tp[i + 1]
+    bi = i * m
+    c0 = 0
+    while c0 + 32 <= m:
+        b = bi + c0
+        a0, a1, a2, a3 = tile4(load8(src, b), load8(src, b + 8), load8(src, b + 16),
+                                load8(src, b + 24), Ti, Tx, p0, p1, dst, m, c0)
+        if scale:
+            a0, a1, a2, a3 = mul8(a0, d), mul8(a1, d), mul8(a2, d), mul8(a3, d)
+        store8(dst, b, a0)
+        store8(dst, b + 8, a1)
+        store8(dst, b + 16, a2)
+        store8(dst, b + 24, a3)
+        c0 += 32
+    while c0 < m:
+        a = tile1(load8(src, bi + c0), Ti, Tx, p0, p1, dst, m, c0)
+        store8(dst, bi + c0, mul8(a, d) if scale else a)
+        c0 += 8
+
+
 @numba.njit(cache=True, nogil=True)
 def _lower(Lp, Li, Lx, w):  # pragma: no cover
-    """w ← L⁻¹ w for the unit lower L given by its strictly lower rows."""
+    """w ← L⁻¹ w for the unit lower L given by its strictly lower rows (register tiles
+    when the columns are a multiple of 8, else a loop over the columns per nonzero)."""
     n, m = w.shape
+    if m % 8 == 0:
+        f = w.reshape(-1)
+        for i in range(n):
+            _solve_row(Lp, Li, Lx, 1.0, i, f, f, m, False)
+        return
     for i in range(n):
         for p in range(Lp[i], Lp[i + 1]):
             j = Li[p]
@@ -39,8 +71,14 @@ def _lower(Lp, Li, Lx, w):  # pragma: no cover
 
 @numba.njit(cache=True, nogil=True)
 def _upper(Up, Ui, Ux, dinv, w):  # pragma: no cover
-    """w ← U⁻¹ w for U given by its strictly upper rows and its inverted diagonal."""
+    """w ← U⁻¹ w for U given by its strictly upper rows and its inverted diagonal
+    (register tiles when the columns are a multiple of 8)."""
     n, m = w.shape
+    if m % 8 == 0:
+        f = w.reshape(-1)
+        for i in range(n - 1, -1, -1):
+            _solve_row(Up, Ui, Ux, dinv[i], i, f, f, m, True)
+        return
     for i in range(n - 1, -1, -1):
         for p in range(Up[i], Up[i + 1]):
             j = Ui[p]
@@ -109,9 +147,14 @@ def _substitute(Lp, Li, Lx, Up, Ui, Ux, dinv, q_in, q_out, b, x, m):  # pragma: 
 
 
 def _chunks(k: int) -> tuple[int, int]:
-    """(chunks, columns a chunk) for k columns: at most :data:`CHUNK` a chunk, balanced."""
+    """(chunks, columns a chunk) for k columns: at most :data:`CHUNK` a chunk, balanced,
+    and from 32 columns on a multiple of 8 (the register tiles; the padding columns are
+    zero)."""
     n_ch = -(-k // CHUNK)
-    return n_ch, -(-k // n_ch)
+    m = -(-k // n_ch)
+    if m >= 4 * WIDTH:
+        m = -(-m // WIDTH) * WIDTH
+    return n_ch, m
 
 
 class TriangularFactor:
@@ -290,10 +333,18 @@ def _forward_staged(Lp, Li, Lx, q_in, b, w):  # pragma: no cover
 def _backward_rows(Up, Ui, Ux, dinv, rows, w, z):  # pragma: no cover
     """z = U⁻¹ w on ``rows`` (ascending, closed under U's pattern), in descending order.
 
-    The row update repeats :func:`_upper`'s: one helper for both, with source and target
-    arrays that may alias, ran 10–30 % slower in the full solve (measured once, on a noisy
-    machine), so the in-place form stays apart."""
+    With the columns a multiple of 8 the rows go through :func:`_solve_row`, as in
+    :func:`_upper`.  The loop over the columns per nonzero repeats :func:`_upper`'s: one
+    helper for both, with source and target arrays that may alias, ran 10–30 % slower in
+    the full solve (measured once, on a noisy machine), so the in-place form stays apart."""
     n_ch, n, m = w.shape
+    if m % 8 == 0:
+        for ch in range(n_ch):
+            wf, zf = w[ch].reshape(-1), z[ch].reshape(-1)
+            for t in range(len(rows) - 1, -1, -1):
+                i = rows[t]
+                _solve_row(Up, Ui, Ux, dinv[i], i, wf, zf, m, True)
+        return
     for ch in range(n_ch):
         wc, zc = w[ch], z[ch]
         for t in range(len(rows) - 1, -1, -1):
@@ -353,6 +404,20 @@ def _subtract_spread(Lp, Li, Lx, rows, mark, stamp, pin, cols, vals0, mu, w, d):
             i = pin[cols[r, j]]
             for c in range(k):
                 d[c // m, i, c % m] += v * mu[r, c]
+    if m % 8 == 0:                            # the same in vectors of 8 columns
+        for ch in range(n_ch):
+            df, wf = d[ch].reshape(-1), w[ch].reshape(-1)
+            for i in rows:
+                bi = i * m
+                for c0 in range(0, m, 8):
+                    a = load8(df, bi + c0)
+                    for p in range(Lp[i], Lp[i + 1]):
+                        j = Li[p]
+                        if mark[j] == stamp:
+                            a = sub_mul8(a, Lx[p], load8(df, j * m + c0))
+                    store8(df, bi + c0, a)
+                    store8(wf, bi + c0, sub8(load8(wf, bi + c0), a))
+        return
     for ch in range(n_ch):                    # d ← L⁻¹ d on the rows, w ← w − d
         dc, wc = d[ch], w[ch]
         for i in rows:

@@ -19,7 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from modaltsb.solvers.simd import WIDTH, load8, mul8, store8, sub8, sub_mul8, tile1, tile4
+from modaltsb.solvers.simd import WIDTH, load8, mul8, store8, sub8, tile1, tile4
 
 __all__ = ["CHUNK", "TriangularFactor", "StagedSolve", "sparse_spd_lu"]
 
@@ -402,21 +402,51 @@ def _subtract_spread(Lp, Li, Lx, rows, mark, stamp, pin, cols, vals0, mu, w, d):
             if v == 0.0:
                 continue
             i = pin[cols[r, j]]
-            for c in range(k):
-                d[c // m, i, c % m] += v * mu[r, c]
-    if m % 8 == 0:                            # the same in vectors of 8 columns
+            for ch in range(n_ch):
+                c0 = ch * m
+                dr = d[ch, i]
+                for c in range(min(m, k - c0)):
+                    dr[c] += v * mu[r, c0 + c]
+    if m % 8 == 0:                            # the same in register tiles
+        size = 0                              # L's entries on the rows in the marks
+        for i in rows:
+            size += Lp[i + 1] - Lp[i]
+        cp = np.zeros(len(rows) + 1, np.int64)
+        ci = np.empty(size, np.int64)
+        cx = np.empty(size)
+        q = 0
+        for t in range(len(rows)):
+            i = rows[t]
+            for p in range(Lp[i], Lp[i + 1]):
+                if mark[Li[p]] == stamp:
+                    ci[q] = Li[p]
+                    cx[q] = Lx[p]
+                    q += 1
+            cp[t + 1] = q
         for ch in range(n_ch):
             df, wf = d[ch].reshape(-1), w[ch].reshape(-1)
-            for i in rows:
-                bi = i * m
-                for c0 in range(0, m, 8):
-                    a = load8(df, bi + c0)
-                    for p in range(Lp[i], Lp[i + 1]):
-                        j = Li[p]
-                        if mark[j] == stamp:
-                            a = sub_mul8(a, Lx[p], load8(df, j * m + c0))
+            for t in range(len(rows)):
+                bi = rows[t] * m
+                p0, p1 = cp[t], cp[t + 1]
+                c0 = 0
+                while c0 + 32 <= m:
+                    b = bi + c0
+                    a0, a1, a2, a3 = tile4(load8(df, b), load8(df, b + 8), load8(df, b + 16),
+                                           load8(df, b + 24), ci, cx, p0, p1, df, m, c0)
+                    store8(df, b, a0)
+                    store8(df, b + 8, a1)
+                    store8(df, b + 16, a2)
+                    store8(df, b + 24, a3)
+                    store8(wf, b, sub8(load8(wf, b), a0))
+                    store8(wf, b + 8, sub8(load8(wf, b + 8), a1))
+                    store8(wf, b + 16, sub8(load8(wf, b + 16), a2))
+                    store8(wf, b + 24, sub8(load8(wf, b + 24), a3))
+                    c0 += 32
+                while c0 < m:
+                    a = tile1(load8(df, bi + c0), ci, cx, p0, p1, df, m, c0)
                     store8(df, bi + c0, a)
                     store8(wf, bi + c0, sub8(load8(wf, bi + c0), a))
+                    c0 += 8
         return
     for ch in range(n_ch):                    # d ← L⁻¹ d on the rows, w ← w − d
         dc, wc = d[ch], w[ch]

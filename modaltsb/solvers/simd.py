@@ -16,6 +16,10 @@ bit (``tests/test_simd.py``).
 
 The loads and stores take a flat, C-contiguous float64 array and an element offset, and
 do **not** check bounds: the caller keeps ``0 <= off`` and ``off + 8 <= a.size``.
+
+numba's on-disk cache (``cache=True``) keys a kernel on its own source file only: after an
+edit here, delete the ``__pycache__/*.nbi`` and ``*.nbc`` files of the kernels that use
+these operations (``triangular``, ``products``), or they keep the old machine code.
 """
 
 from __future__ import annotations

@@ -29,8 +29,7 @@ from llvmlite import ir
 from numba.core import types
 from numba.extending import intrinsic, models, register_model
 
-__all__ = ["WIDTH", "vec8", "load8", "store8", "sub_mul8", "sub8", "mul8", "zero8", "tile4",
-           "tile1"]
+__all__ = ["WIDTH", "vec8", "load8", "store8", "sub_mul8", "mul8", "zero8", "tile4", "tile1"]
 
 #: Columns a vector holds.
 WIDTH = 8
@@ -107,18 +106,6 @@ def sub_mul8(typingctx, acc, s, x):  # pragma: no cover - compiled
         return builder.fsub(acc, builder.fmul(_splat(builder, s), x))
 
     return vec8(acc, s, x), codegen
-
-
-@intrinsic
-def sub8(typingctx, x, y):  # pragma: no cover - compiled
-    """x − y, for each of the eight columns."""
-    if not (x == vec8 and y == vec8):
-        return None
-
-    def codegen(context, builder, sig, args):
-        return builder.fsub(args[0], args[1])
-
-    return vec8(x, y), codegen
 
 
 @intrinsic

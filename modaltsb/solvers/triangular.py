@@ -19,7 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from modaltsb.solvers.simd import WIDTH, load8, mul8, store8, sub8, tile1, tile4
+from modaltsb.solvers.simd import WIDTH, load8, mul8, store8, tile1, tile4
 
 __all__ = ["CHUNK", "TriangularFactor", "StagedSolve", "sparse_spd_lu"]
 
@@ -56,7 +56,7 @@ def _lower(Lp, Li, Lx, w):  # pragma: no cover
     """w ← L⁻¹ w for the unit lower L given by its strictly lower rows (register tiles
     when the columns are a multiple of 8, else a loop over the columns per nonzero)."""
     n, m = w.shape
-    if m % 8 == 0:
+    if m % WIDTH == 0:
         f = w.reshape(-1)
         for i in range(n):
             _solve_row(Lp, Li, Lx, 1.0, i, f, f, m, False)
@@ -74,7 +74,7 @@ def _upper(Up, Ui, Ux, dinv, w):  # pragma: no cover
     """w ← U⁻¹ w for U given by its strictly upper rows and its inverted diagonal
     (register tiles when the columns are a multiple of 8)."""
     n, m = w.shape
-    if m % 8 == 0:
+    if m % WIDTH == 0:
         f = w.reshape(-1)
         for i in range(n - 1, -1, -1):
             _solve_row(Up, Ui, Ux, dinv[i], i, f, f, m, True)
@@ -334,11 +334,10 @@ def _backward_rows(Up, Ui, Ux, dinv, rows, w, z):  # pragma: no cover
     """z = U⁻¹ w on ``rows`` (ascending, closed under U's pattern), in descending order.
 
     With the columns a multiple of 8 the rows go through :func:`_solve_row`, as in
-    :func:`_upper`.  The loop over the columns per nonzero repeats :func:`_upper`'s: one
-    helper for both, with source and target arrays that may alias, ran 10–30 % slower in
-    the full solve (measured once, on a noisy machine), so the in-place form stays apart."""
+    :func:`_upper`; otherwise the loop over the columns per nonzero repeats
+    :func:`_upper`'s."""
     n_ch, n, m = w.shape
-    if m % 8 == 0:
+    if m % WIDTH == 0:
         for ch in range(n_ch):
             wf, zf = w[ch].reshape(-1), z[ch].reshape(-1)
             for t in range(len(rows) - 1, -1, -1):
@@ -407,46 +406,31 @@ def _subtract_spread(Lp, Li, Lx, rows, mark, stamp, pin, cols, vals0, mu, w, d):
                 dr = d[ch, i]
                 for c in range(min(m, k - c0)):
                     dr[c] += v * mu[r, c0 + c]
-    if m % 8 == 0:                            # the same in register tiles
-        size = 0                              # L's entries on the rows in the marks
+    if m % WIDTH == 0:                        # the same in register tiles, on the
+        size = 0                              # entries of L in the marks, as a CSR
         for i in rows:
             size += Lp[i + 1] - Lp[i]
-        cp = np.zeros(len(rows) + 1, np.int64)
+        cp = np.empty(n + 1, np.int64)
         ci = np.empty(size, np.int64)
         cx = np.empty(size)
-        q = 0
-        for t in range(len(rows)):
-            i = rows[t]
-            for p in range(Lp[i], Lp[i + 1]):
-                if mark[Li[p]] == stamp:
-                    ci[q] = Li[p]
-                    cx[q] = Lx[p]
-                    q += 1
-            cp[t + 1] = q
+        q = t = 0
+        for i in range(n):
+            cp[i] = q
+            if t < len(rows) and rows[t] == i:
+                t += 1
+                for p in range(Lp[i], Lp[i + 1]):
+                    if mark[Li[p]] == stamp:
+                        ci[q] = Li[p]
+                        cx[q] = Lx[p]
+                        q += 1
+        cp[n] = q
         for ch in range(n_ch):
-            df, wf = d[ch].reshape(-1), w[ch].reshape(-1)
-            for t in range(len(rows)):
-                bi = rows[t] * m
-                p0, p1 = cp[t], cp[t + 1]
-                c0 = 0
-                while c0 + 32 <= m:
-                    b = bi + c0
-                    a0, a1, a2, a3 = tile4(load8(df, b), load8(df, b + 8), load8(df, b + 16),
-                                           load8(df, b + 24), ci, cx, p0, p1, df, m, c0)
-                    store8(df, b, a0)
-                    store8(df, b + 8, a1)
-                    store8(df, b + 16, a2)
-                    store8(df, b + 24, a3)
-                    store8(wf, b, sub8(load8(wf, b), a0))
-                    store8(wf, b + 8, sub8(load8(wf, b + 8), a1))
-                    store8(wf, b + 16, sub8(load8(wf, b + 16), a2))
-                    store8(wf, b + 24, sub8(load8(wf, b + 24), a3))
-                    c0 += 32
-                while c0 < m:
-                    a = tile1(load8(df, bi + c0), ci, cx, p0, p1, df, m, c0)
-                    store8(df, bi + c0, a)
-                    store8(wf, bi + c0, sub8(load8(wf, bi + c0), a))
-                    c0 += 8
+            dc, wc = d[ch], w[ch]
+            df = dc.reshape(-1)
+            for i in rows:
+                _solve_row(cp, ci, cx, 1.0, i, df, df, m, False)
+                for c in range(m):
+                    wc[i, c] -= dc[i, c]
         return
     for ch in range(n_ch):                    # d ← L⁻¹ d on the rows, w ← w − d
         dc, wc = d[ch], w[ch]

@@ -53,11 +53,11 @@ COST = {
                       "model"),
     "slot_solve": (3.7e-4, "s", "compliance column of one rail DOF under the train (one "
                    "column of a many-column solve; 0.37 ms over 4 610 columns)"),
-    "column_fe_per_dof": (0.0822e-3 / 20616, "s", "exact stepper: solves and sparse "
-                          "products per column and step on the mirror halves (0.082 ms at "
+    "column_fe_per_dof": (0.0730e-3 / 20616, "s", "exact stepper: solves and sparse "
+                          "products per column and step on the mirror halves (0.073 ms at "
                           "20 616 DOFs), refitted with the next term kept to the whole "
-                          "default PEM of the eighth round (register tiles): 19 min 19 s "
-                          "on 2 workers"),
+                          "default PEM of the ninth round (chunks of 32-48 columns): "
+                          "18 min 25 s on 2 workers"),
     "column_fe_per_input": (0.046e-3 / 128, "s", "exact stepper: contact rows and system "
                             "per column and step (0.046 ms at 128 inputs); the two split "
                             "62 : 38 as a profile of the step, fitted to the whole default "

@@ -53,6 +53,8 @@ def test_many_columns_take_the_compiled_substitutions_and_agree_with_cholmod():
     rng = np.random.default_rng(2)
     dense = A.toarray()
     k = triangular.CHUNK + 37                                 # two chunks, the last short
+    n_ch, width = triangular._chunks(k)
+    assert n_ch == 2 and n_ch * width > k
     for b in (rng.standard_normal((300, k)),
               rng.standard_normal((300, MANY_COLUMNS // 2))
               + 1j * rng.standard_normal((300, MANY_COLUMNS // 2))):
@@ -187,7 +189,9 @@ def test_staged_solves_equal_two_full_solves():
                                         "analysis.duration": 0.3}))
     model = rs.model
     rng = np.random.default_rng(9)
-    k = 2 * triangular.CHUNK + 7                   # 3 chunks of 88, 88 and 87 columns
+    k = 3 * triangular.CHUNK + 7                   # 3 chunks, the last one short
+    n_ch, width = triangular._chunks(k)
+    assert n_ch == 3 and n_ch * width > k
     for m in (model, model.mirror.half(model, 1), model.mirror.half(model, -1)):
         S = (m.M_s + 2e-4 * m.C_s + 1e-7 * m.K_s).tocsr()
         f = factorize(S)
@@ -232,7 +236,9 @@ def test_the_fused_step_equals_the_separate_passes_bit_for_bit():
                                         "analysis.duration": 0.3}))
     model = rs.model
     rng = np.random.default_rng(12)
-    k = 2 * triangular.CHUNK + 7                   # 3 chunks of 88, 88 and 87 columns
+    k = 3 * triangular.CHUNK + 7                   # 3 chunks, the last one short
+    n_ch, width = triangular._chunks(k)
+    assert n_ch == 3 and n_ch * width > k
     c_pred, c_u, c_v = (0.3, 0.02, 0.5), 0.25, 0.5
     for m in (model, model.mirror.half(model, -1)):
         K, C = sp.csr_matrix(m.K_s), sp.csr_matrix(m.C_s)

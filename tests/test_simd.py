@@ -8,7 +8,7 @@ import pytest
 import scipy.sparse as sp
 
 from modaltsb.solvers import products, triangular
-from modaltsb.solvers.simd import load8, store8, sub_mul8
+from modaltsb.solvers.simd import WIDTH, load8, store8, sub_mul8
 
 
 def _factor(n=300, seed=0):
@@ -129,3 +129,16 @@ def test_the_vector_operations_refuse_arrays_they_cannot_address():
     x = np.arange(16.0)
     flat(x)
     np.testing.assert_array_equal(x[8:], np.arange(8.0) - 2.0 * np.arange(8.0, 16.0))
+
+
+def test_chunks_cover_the_columns_in_register_tiles():
+    # every column in exactly one chunk, no chunk of padding alone, and from CHUNK columns
+    # on widths of whole register tiles (a multiple of the vector width, at least 4 vectors)
+    for k in range(1, 1200):
+        n_ch, m = triangular._chunks(k)
+        assert n_ch * m >= k and (n_ch - 1) * m < k
+        if k < triangular.CHUNK:
+            assert (n_ch, m) == (1, k)
+        else:
+            assert m % WIDTH == 0 and 4 * WIDTH <= m <= 6 * WIDTH
+            assert n_ch * m - k < triangular.CHUNK      # fewer padding columns than 32 a chunk

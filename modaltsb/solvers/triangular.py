@@ -4,8 +4,8 @@ triangular substitutions.
 SuperLU (symmetric mode: a minimum-degree ordering of A + Aᵀ and diagonal pivots) gives
 P_r A P_c = L U.  The solve x = P_c U⁻¹ L⁻¹ P_r b is two row-oriented substitutions over
 the rows of L and U, compiled with numba: each nonzero of L or U updates one row of the
-right-hand sides, a contiguous run of columns that the compiler vectorises.  The columns
-are swept in chunks of at most :data:`CHUNK`; each chunk is gathered into the factor's row
+right-hand sides, a contiguous run of columns held in vector registers.  The columns are
+swept in chunks of 32-48 (:func:`_chunks`); each chunk is gathered into the factor's row
 order (:func:`_gather_lower`) and scattered back after the substitutions
 (:func:`_upper_scatter`), so that the rows a row's entries reach lie close in memory.  On
 the mirror halves of the default FE model this runs at 4–7 Gflop/s with one thread,
@@ -23,8 +23,10 @@ from modaltsb.solvers.simd import WIDTH, load8, mul8, store8, tile1, tile4
 
 __all__ = ["CHUNK", "TriangularFactor", "StagedSolve", "sparse_spd_lu"]
 
-#: Columns per sweep of the substitutions (real columns: a complex one counts twice).
-CHUNK = 128
+#: The narrowest chunk of the tiled sweeps (real columns: a complex one counts twice):
+#: chunks of 32-48 columns ran the block step's structure kernels about 10 % faster than
+#: chunks of about 104 in the default PEM (docs/performance.md, ninth round).
+CHUNK = 32
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -147,14 +149,16 @@ def _substitute(Lp, Li, Lx, Up, Ui, Ux, dinv, q_in, q_out, b, x, m):  # pragma: 
 
 
 def _chunks(k: int) -> tuple[int, int]:
-    """(chunks, columns a chunk) for k columns: at most :data:`CHUNK` a chunk, balanced,
-    and from 32 columns on a multiple of 8 (the register tiles; the padding columns are
-    zero)."""
-    n_ch = -(-k // CHUNK)
-    m = -(-k // n_ch)
-    if m >= 4 * WIDTH:
-        m = -(-m // WIDTH) * WIDTH
-    return n_ch, m
+    """(chunks, columns a chunk) for k columns.
+
+    Below :data:`CHUNK` columns, one chunk of k.  From there, chunks of 32, 40 or 48
+    columns (one 4-vector register tile, and one or two single vectors more), whichever
+    pads the fewest zero columns, 32 where two tie: 401 columns in 13 chunks of 32, 400 in
+    10 of 40, 33 in one of 40."""
+    if k < CHUNK:
+        return 1, k
+    return min(((-(-k // m), m) for m in (CHUNK, CHUNK + WIDTH, CHUNK + 2 * WIDTH)),
+               key=lambda c: c[0] * c[1])
 
 
 class TriangularFactor:

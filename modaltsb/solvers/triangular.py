@@ -23,10 +23,11 @@ from modaltsb.solvers.simd import WIDTH, load8, mul8, store8, tile1, tile4
 
 __all__ = ["CHUNK", "TriangularFactor", "StagedSolve", "sparse_spd_lu"]
 
-#: The narrowest chunk of the tiled sweeps (real columns: a complex one counts twice):
-#: chunks of 32-48 columns ran the block step's structure kernels about 10 % faster than
-#: chunks of about 104 in the default PEM (docs/performance.md, ninth round).
-CHUNK = 32
+#: The narrowest chunk of the tiled sweeps, one register tile of four vectors (real
+#: columns: a complex one counts twice): chunks of 32-48 columns ran the block step's
+#: structure kernels about 10 % faster than chunks of about 104 in the default PEM
+#: (docs/performance.md, ninth round).
+CHUNK = 4 * WIDTH
 
 
 @numba.njit(cache=True, nogil=True, inline="always")

@@ -71,9 +71,10 @@ COST = {
     "mc_harmonic": (0.29e-9, "s", "Monte Carlo sample synthesis per input, harmonic and step "
                     "(3 ms per step for 100 samples, 128 inputs, 4 x 200 harmonics, evaluated "
                     "at the 32 distinct wheel positions)"),
-    "peak_level": (0.13e-6, "s", "PEM's expected maxima per level, response element and "
-                   "time in one process (24.1 s for 64 elements, 12 057 times and 241 "
-                   "levels), divided among the workers; the dataset and file add seconds"),
+    "peak_point": (5.4e-6, "s", "PEM's expected maxima per response element and time in "
+                   "one process (the default PEM: 13.9 s on 2 workers for 425 elements and "
+                   "12 057 times), divided among the workers; the dataset and file add "
+                   "seconds"),
     "eigen": (800.0, "s", "system-mode eigensolution of the default FE model to 300 Hz"),
     "worker_exponent": (0.83, "1", "speed-up W^0.83 with W workers (2 workers: PEM 1.6, "
                         "Monte Carlo 2.0)"),
@@ -709,7 +710,7 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
         tp["time steps"] = n_steps * (n_blocks * runs * base_step + n_col * per_col) / speedup
         if method == "pem":
             # the elements shared out among the workers (random_common.expected_maxima)
-            tp["expected maxima"] = (_c("peak_level") * 241
+            tp["expected maxima"] = (_c("peak_point")
                                      * _response_elements(case, n_vehicles, n_wheelsets) * n_t
                                      / max(1, workers))
     time_s = sum(tp.values())

@@ -332,6 +332,74 @@ def test_expected_maximum_stationary(method):
     assert float(got) / sigma == pytest.approx(ref, rel=1e-3)
 
 
+def _direct_expected_maximum(t, mu, var, var_dot, cov, lam1, n_levels=241, max_level=12.0):
+    """Vanmarcke's estimate the plain way: Rice's rate (_crossing_rate) of both barriers at
+    every instant and every level of the grid, the trapezoidal rule in t and in b."""
+    from modaltsb.solvers.random_common import _crossing_rate
+    sig, sd = np.sqrt(var), np.sqrt(var_dot)
+    rho, q = cov / (sig * sd), np.sqrt(1 - (lam1 / (sig * sd)) ** 2)
+    mu_dot = np.gradient(mu, t)
+    b0, s_max = np.max(np.abs(mu)), np.sqrt(np.max(var))
+    levels = np.linspace(0.0, max_level, n_levels)
+    exceed = []
+    for lv in levels:
+        b = b0 + lv * s_max
+        lam = 0.0
+        for m, md in ((mu, mu_dot), (-mu, -mu_dot)):      # +b up, −b down (−y up)
+            nu, r = _crossing_rate(b, m, md, sig, sd, rho)
+            r = np.maximum(r, 1e-9)
+            lam = lam + nu * -np.expm1(-math.sqrt(math.pi / 2) * q**1.2 * r) / -np.expm1(
+                -r * r / 2)
+        inside = special.ndtr((b - mu) / sig) - special.ndtr((-b - mu) / sig)
+        exceed.append(1 - min(inside[0] * math.exp(-integrate.trapezoid(lam, t)),
+                              inside.min()))
+    return b0 + s_max * integrate.trapezoid(exceed, levels)
+
+
+def test_expected_maximum_nonstationary_equals_the_direct_rule():
+    """A non-stationary record with a mean (σ growing and dying, ρ ≠ 0, a quiet stretch
+    whose instants no level reaches): the refined quadrature on the instants that can cross
+    (random_common._Levels, _exceedance_integral) gives the direct rule's number on the
+    whole 241-level grid to its documented tolerance, with fewer levels evaluated."""
+    from modaltsb.solvers.random_common import _LEVEL_TOL
+    t = np.linspace(0.0, 3.0, 3001)
+    sig = 0.02 + np.exp(-((t - 1.2) / 0.4) ** 2) + 0.5 * np.exp(-((t - 2.2) / 0.2) ** 2)
+    var = sig**2
+    sd = TWO_PI * (5.0 + 2.0 * t) * sig
+    var_dot = sd**2
+    cov = 0.5 * np.gradient(var, t)                   # E[y' ẏ'] = d(σ²)/dt / 2
+    lam1 = 0.6 * sig * sd
+    mu = 0.8 * np.sin(2.0 * t)
+    got = expected_maximum(t, mu, var, var_dot, cov, lam1)
+    ref = _direct_expected_maximum(t, mu, var, var_dot, cov, lam1)
+    assert abs(float(got) - ref) <= _LEVEL_TOL * sig.max()
+    assert float(got) > np.max(np.abs(mu)) + sig.max()
+
+
+def test_exceedance_quadrature_refines_until_two_grids_agree():
+    """_exceedance_integral on curves of known integral: a smooth step stops refining
+    early and agrees with the whole grid's trapezoidal rule; a jump between grid levels
+    refines to the whole grid and equals its rule to the last bit."""
+    from modaltsb.solvers.random_common import _LEVEL_TOL, _exceedance_integral
+    levels = np.linspace(0.0, 12.0, 241)
+
+    class Curve:
+        def __init__(self, f):
+            self.f, self.evaluated = f, 0
+
+        def __call__(self, x):
+            self.evaluated += 1
+            return float(self.f(x))
+
+    smooth = Curve(lambda x: 0.5 * special.erfc((x - 4.0) / 0.6))
+    got = _exceedance_integral(smooth, levels)
+    assert abs(got - 4.0) <= _LEVEL_TOL         # ∫_0^∞ erfc((x − 4)/0.6)/2 dx ≈ 4
+    assert smooth.evaluated < 130
+    jump = Curve(lambda x: 1.0 if x < 4.01 else 0.0)
+    assert _exceedance_integral(jump, levels) == integrate.trapezoid(
+        [jump.f(x) for x in levels], levels)
+
+
 def test_expected_maximum_mean_and_zero_sigma():
     """σ ≡ 0 gives max |μ|; with a constant mean μ ≫ σ only the barrier +b counts:
     P(max ≤ μ + rσ) = Φ(r) exp(−ν0 T e^{−r²/2}) (Davenport, one barrier)."""

@@ -479,7 +479,12 @@ _SQRT_2PI = math.sqrt(2 * math.pi)
 
 
 def _expected_maximum(t, mu, var, var_dot, cov, lam1, method, n_levels, max_level):
-    """:func:`expected_maximum` on (E, n_t) arrays."""
+    """:func:`expected_maximum` on (E, n_t) arrays.
+
+    The level-independent parts are formed for all the elements at once; the levels are
+    then evaluated element by element (:class:`_Levels`), on the instants that can still
+    cross them and on the levels the quadrature needs (:func:`_exceedance_integral`).
+    """
     n_t = mu.shape[-1]
     bad = ~(np.all(np.isfinite(mu), -1) & np.all(np.isfinite(var), -1))
     mu = np.where(bad[:, None], 0.0, mu)
@@ -500,45 +505,134 @@ def _expected_maximum(t, mu, var, var_dot, cov, lam1, method, n_levels, max_leve
         dt = np.diff(t)
         w[:-1] += dt / 2
         w[1:] += dt / 2
-    W = np.where(active, w, 0.0)
-    levels = np.linspace(0.0, max_level, n_levels)
-    exceed = np.zeros((len(b0), n_levels))
     # the level-independent parts of Rice's rate (_crossing_rate), formed once: with
     # r = (b ∓ μ)/σ, m = ±μ̇ + ρ σ̇ r and s = σ̇ √(1 − ρ²), ν = φ(r)/σ [s φ(m/s) + m Φ(m/s)]
     inv_sig = 1.0 / sig
-    mus = mu * inv_sig
     s = sd * np.sqrt(np.clip(1.0 - rho * rho, 0.0, 1.0))
     pos = s > 0
-    inv_s = np.where(pos, 1.0 / np.where(pos, s, 1.0), 0.0)
-    s_phi = s / _SQRT_2PI
-    c_r = rho * sd
-    amp = inv_sig / _SQRT_2PI
-    k_q = math.sqrt(math.pi / 2) * qe
-    for j, rl in enumerate(levels):
-        bs = (b0 + rl * s_max)[:, None] * inv_sig
-        total = np.zeros_like(sig)
+    parts = {"mus": mu * inv_sig, "mu_dot": mu_dot, "pos": pos,
+             "inv_s": np.where(pos, 1.0 / np.where(pos, s, 1.0), 0.0),
+             "s_phi": s / _SQRT_2PI, "c_r": rho * sd, "amp": inv_sig / _SQRT_2PI,
+             "k_q": math.sqrt(math.pi / 2) * qe, "inv_sig": inv_sig,
+             "W": np.broadcast_to(w, mu.shape), "reach": _R_ZERO * sig + np.abs(mu)}
+    levels = np.linspace(0.0, max_level, n_levels)
+    peak = b0.copy()
+    for e in np.flatnonzero(s_max > 0):
+        # inactive instants (σ ≈ 0) have no weight and P(|y| ≤ b) = 1: they drop out; the
+        # others are sorted by their reach, so that the instants a level reaches are the
+        # first ones
+        keep = np.flatnonzero(active[e])
+        keep = keep[np.argsort(-parts["reach"][e, keep], kind="stable")]
+        first = np.flatnonzero(keep == 0)
+        at = _Levels({k: v[e, keep] for k, v in parts.items()},
+                     int(first[0]) if len(first) else -1, b0[e], s_max[e], method)
+        peak[e] = b0[e] + s_max[e] * _exceedance_integral(at, levels)
+    return np.where(bad, np.nan, peak)
+
+
+#: r = (b ∓ μ)/σ beyond which φ(r) = exp(−r²/2) is 0 to the last bit (exp(−760) underflows)
+#: and P(|y| ≤ b) is 1: an instant with r > _R_ZERO at both barriers adds nothing.
+_R_ZERO = 39.0
+#: The b-quadrature stops refining when two successive grids agree to this, in σ_max.
+_LEVEL_TOL = 1e-7
+
+
+class _Levels:
+    """The exceedance probability 1 − P(max |y| ≤ b) of one element at level b.
+
+    Parameters
+    ----------
+    parts : dict
+        The element's level-independent parts on its active instants, in the order of
+        decreasing ``reach`` (the largest b with r ≤ _R_ZERO at one barrier at least).
+    first : int
+        Where instant 0 is among them, −1 if it is not (A(b) = P(|y(0)| ≤ b) is then 1).
+    b0, s_max : float
+        max |μ| and max σ [unit of y]; level ρ is b = b0 + ρ σ_max.
+    method : str
+        First-passage law.
+    """
+
+    def __init__(self, parts, first, b0, s_max, method):
+        self.p, self.first, self.b0, self.s_max, self.method = parts, first, b0, s_max, method
+
+    def __call__(self, level: float) -> float:
+        p = self.p
+        b = self.b0 + level * self.s_max
+        # only the instants with r ≤ _R_ZERO at one barrier at least (the first n); at the
+        # others ν and 1 − P(|y| ≤ b) are 0 to the last bit
+        n = int(np.searchsorted(-p["reach"], -b, side="right"))
+        if not n:
+            return 0.0
+        q = {k: v[:n] for k, v in p.items()}
+        bs = b * q["inv_sig"]
+        total = np.zeros(n)
         for sgn in (1.0, -1.0):               # +b up-crossings, −b down-crossings
-            r = bs - sgn * mus
-            m = sgn * mu_dot + c_r * r
-            z = m * inv_s
-            part = np.where(pos, s_phi * np.exp(-0.5 * z * z) + m * ndtr(z),
+            r = bs - sgn * q["mus"]
+            m = sgn * q["mu_dot"] + q["c_r"] * r
+            z = m * q["inv_s"]
+            part = np.where(q["pos"], q["s_phi"] * np.exp(-0.5 * z * z) + m * ndtr(z),
                             np.maximum(m, 0.0))
-            nu = np.exp(-0.5 * r * r) * amp * part
-            if method == "vanmarcke":
+            nu = np.exp(-0.5 * r * r) * q["amp"] * part
+            if self.method == "vanmarcke":
                 r = np.maximum(r, 1e-9)
-                nu = nu * (-np.expm1(-k_q * r)) / (-np.expm1(-0.5 * r * r))
+                nu = nu * (-np.expm1(-q["k_q"] * r)) / (-np.expm1(-0.5 * r * r))
             total += nu
-        Lam = np.sum(W * total, axis=-1)
+        Lam = np.sum(q["W"] * total)
         # P(|y(t)| ≤ b) per instant; A(b) = its value at t = 0.  max ≤ b implies |y(t)| ≤ b
         # at every instant, which bounds the Poisson law where a short record holds few
         # crossings
-        inside = np.where(active, ndtr(bs - mus) - ndtr(-bs - mus), 1.0)
-        exceed[:, j] = 1.0 - np.minimum(inside[:, 0] * np.exp(-Lam), np.min(inside, axis=-1))
-        if not exceed[:, j].any():            # 0 to the last bit: so is every higher level
+        inside = ndtr(bs - q["mus"]) - ndtr(-bs - q["mus"])
+        first = inside[self.first] if 0 <= self.first < n else 1.0
+        return 1.0 - min(first * math.exp(-Lam), min(float(np.min(inside)), 1.0))
+
+
+def _exceedance_integral(at, levels) -> float:
+    """∫ (1 − P(max ≤ b)) dρ over ``levels`` (b = b0 + ρ σ_max), the trapezoidal rule on
+    successively finer grids.
+
+    The levels 0, 8, 16, … of the grid are evaluated first, up to the first level where
+    the exceedance is 0 to the last bit (it is non-increasing in b, so every level above
+    is 0 too).  Each refinement then halves the spacing: a new level between two
+    neighbours that are both exactly 1 or both exactly 0 takes their value, any other is
+    evaluated.  The integral is accepted when two successive grids agree to
+    ``_LEVEL_TOL`` (the finer grid's error is then about a third of that where the rule's
+    error goes as h², and far smaller on the smooth exceedance curves of a random
+    response); otherwise the refinement goes on to the whole grid, whose integral is then
+    the answer.
+
+    Parameters
+    ----------
+    at : callable
+        Level ρ → exceedance probability (:class:`_Levels`).
+    levels : numpy.ndarray
+        The whole grid of levels ρ, equally spaced from 0.
+
+    Returns
+    -------
+    float
+        The integral [in σ_max].
+    """
+    n = len(levels)
+    ex = np.full(n, np.nan)
+    coarse = 8 if (n - 1) % 8 == 0 and n > 8 else 1
+    for j in range(0, n, coarse):
+        ex[j] = at(levels[j])
+        if ex[j] == 0.0:
+            ex[j:] = 0.0
             break
-    peak = b0 + s_max * np.trapezoid(exceed, levels, axis=-1)
-    peak = np.where(s_max > 0, peak, b0)
-    return np.where(bad, np.nan, peak)
+    step = coarse
+    integral = np.trapezoid(ex[::step], levels[::step])
+    while step > 1:
+        step //= 2
+        for j in range(step, n, 2 * step):
+            lo, hi = ex[j - step], ex[j + step]
+            ex[j] = lo if lo == hi and lo in (0.0, 1.0) else at(levels[j])
+        finer = np.trapezoid(ex[::step], levels[::step])
+        if abs(finer - integral) <= _LEVEL_TOL:
+            return float(finer)
+        integral = finer
+    return float(integral)
 
 
 # ------------------------------------------------------------- first-order Q/P

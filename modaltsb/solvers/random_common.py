@@ -373,7 +373,8 @@ def expected_maximum(t, mean, var, var_dot, cov, lambda1, method: str = "vanmarc
     σ, q = √(1 − λ1²/(λ0 λ2)) the local bandwidth.  For a stationary zero-mean process the
     two reduce to the Davenport and Vanmarcke double-barrier distributions.
     E[max] = ∫_0^∞ (1 − P(max ≤ b)) db by the trapezoidal rule on b = b_0 + ρ σ_max,
-    ρ ∈ [0, ``max_level``].
+    ρ ∈ [0, ``max_level``], on a grid refined until two grids agree to 1e-7 σ_max
+    (:func:`_exceedance_integral`).
 
     Parameters
     ----------
@@ -390,7 +391,7 @@ def expected_maximum(t, mean, var, var_dot, cov, lambda1, method: str = "vanmarc
     method : {"vanmarcke", "davenport"}
         First-passage law.
     n_levels : int
-        Levels of the b-quadrature.
+        Levels of the finest b-grid (the refinement stops there).
     max_level : float
         Highest level above b_0, in units of max_t σ.
 

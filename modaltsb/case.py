@@ -62,6 +62,7 @@ __all__ = [
     "CaseWarning",
     "IgnoredKeyWarning",
     "ModeCutoffWarning",
+    "WavenumberGridWarning",
 ]
 
 
@@ -75,6 +76,10 @@ class IgnoredKeyWarning(CaseWarning):
 
 class ModeCutoffWarning(CaseWarning):
     """A mode cut-off below the highest frequency the run resolves."""
+
+
+class WavenumberGridWarning(CaseWarning):
+    """Wavenumber cells too wide for the train: distant wheels meet correlated profiles."""
 
 
 def key(doc: str, unit: str = "1", *, ge: float | None = None, gt: float | None = None,
@@ -328,12 +333,15 @@ class Irregularity:
                            choices=("vertical", "alignment", "cross_level", "gauge"))
     wavelength_min: float = key("shortest wavelength of the band", "m", gt=0)
     wavelength_max: float = key("longest wavelength of the band", "m", gt=0)
-    n_wavenumbers: int = key("wavenumbers of the grid", "1", ge=2, le=20000)
+    n_wavenumbers: int = key("wavenumbers of the grid (0: automatic from the resolution rules "
+                             "of docs/irregularity.md, hybrid grid; else >= 2)", "1", ge=0,
+                             le=20000)
     grid: str = key("wavenumber grid: log-spaced in wavelength with the spacing capped at "
                     "short wavelengths (hybrid), log-spaced, uniform", "-",
                     choices=("hybrid", "log_wavelength", "uniform"))
-    max_spacing: float = key("cap on the wavenumber spacing of the hybrid grid (0: default, "
-                             "docs/irregularity.md)", "rad m-1", ge=0)
+    max_spacing: float = key("cap on the wavenumber spacing of the hybrid grid (0: the "
+                             "default for the train's wheel spread, docs/irregularity.md)",
+                             "rad m-1", ge=0)
     table: str = key("CSV of a user PSD (wavenumber [rad m-1], PSD [m2/(rad m-1)]) for "
                      "spectrum = table", "-")
     allow_extrapolation: bool = key("allow a band outside the spectrum's fitted range", "-")

@@ -581,7 +581,7 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
     CaseError, ModelError
         When the train cannot be built or a rigid-track run has no duration.
     """
-    from modaltsb.solvers.random_common import _ARRAYS_PER_COLUMN
+    from modaltsb.solvers.random_common import _ARRAYS_PER_COLUMN, irregularity_grid
     from modaltsb.threads import machine_cores, resolve_workers
     from modaltsb.vehicle.train import build_train
 
@@ -631,8 +631,10 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
         + n_q + 3 * n_r
     per_block = max(8, int(a.block_memory_mb * 2**20
                            // (16 * _ARRAYS_PER_COLUMN * max(n_unknown, 1))))
+    # the grid's count (irregularity.n_wavenumbers = 0: the automatic one)
+    n_k = irregularity_grid(case).Omega.size if method in ("pem", "monte_carlo") else 0
     if method == "pem":
-        C, K = _live_components(case, blocks), case.irregularity.n_wavenumbers
+        C, K = _live_components(case, blocks), n_k
         pseudo = C * K
         share = per_block if workers <= 1 else max(1, min(per_block, -(-pseudo // workers)))
         n_blocks = max(1, -(-pseudo // share))
@@ -706,7 +708,7 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
             # half runs of a block and halves a sample is solved on (its parities)
             runs, halves = _monte_carlo_halves(case, blocks, modal or not n_dofs)
             per_col = (halves * per_col + _c("mc_harmonic") * n_r
-                       * case.irregularity.n_wavenumbers * len(case.irregularity.components))
+                       * n_k * len(case.irregularity.components))
         tp["time steps"] = n_steps * (n_blocks * runs * base_step + n_col * per_col) / speedup
         if method == "pem":
             # the elements shared out among the workers (random_common.expected_maxima)
@@ -732,7 +734,7 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
             mp["statistics"] += 8.0 * a.n_samples * elements
         if method == "pem" and case.output.psd:
             psd_t = n_t // case.output.psd_every + 1
-            mp["statistics"] += 8.0 * case.irregularity.n_wavenumbers * psd_t * \
+            mp["statistics"] += 8.0 * n_k * psd_t * \
                 elements * 2
         mp["blocks"] = w_eff * (_c("mem_column_unknown") * block_cols * n_unknown
                                 + (_c("mem_worker") if workers > 1 else 0.0))

@@ -19,7 +19,13 @@ from typing import MutableMapping
 import numpy as np
 import xarray as xr
 
-from modaltsb.case import Case, IgnoredKeyWarning, ModeCutoffWarning, ignored_keys
+from modaltsb.case import (
+    Case,
+    IgnoredKeyWarning,
+    ModeCutoffWarning,
+    WavenumberGridWarning,
+    ignored_keys,
+)
 from modaltsb.errors import CaseError, ModelError
 
 __all__ = ["run", "critical_speed", "check_case", "RunPlan", "response_names", "track_extent",
@@ -144,6 +150,10 @@ def check_case(case: Case) -> RunPlan:
     ModeCutoffWarning
         When ``reduction.cutoff_hz`` (Craig–Bampton) or ``reduction.system_cutoff_hz``
         (truncated system modes) lies below f_max.
+    WavenumberGridWarning
+        For PEM and Monte Carlo, when the widest wavenumber cell ΔΩ_max repeats the profile
+        within the train's wheel spread plus the structure's memory (2π/ΔΩ_max < spread +
+        :data:`~modaltsb.interaction.irregularity.MEMORY_LENGTH`).
     """
     a, ir = case.analysis, case.irregularity
     for dotted, why in ignored_keys(case).items():
@@ -155,6 +165,7 @@ def check_case(case: Case) -> RunPlan:
     sources = {}
     if a.method in _RANDOM:
         _check_spectra(case)
+        _warn_grid(case)
         sources[f"v/irregularity.wavelength_min = {v / ir.wavelength_min:.4g} Hz"] = \
             v / ir.wavelength_min
     if ir.profile:
@@ -208,6 +219,26 @@ def _check_spectra(case: Case) -> None:
         s = read_psd_table(ir.table, c) if ir.spectrum == "table" else spectrum(ir.spectrum, c)
         check_band(s, ir.wavelength_min, ir.wavelength_max, ir.allow_extrapolation)
     irregularity_grid(case)
+
+
+def _warn_grid(case: Case) -> None:
+    """:class:`WavenumberGridWarning` when the cells alias distant wheels (aliasing rule)."""
+    from modaltsb.interaction.irregularity import MEMORY_LENGTH
+    from modaltsb.solvers.random_common import irregularity_grid
+    from modaltsb.vehicle.train import wheel_spread
+    h = float(np.max(irregularity_grid(case).dOmega))
+    period, spread = 2.0 * math.pi / h, wheel_spread(case)
+    if period < spread + MEMORY_LENGTH:
+        warnings.warn(f"irregularity: wavenumber cells up to {h:.4g} rad/m wide resolve the "
+                      f"interference of wheels up to 2π/ΔΩ = {period:.4g} m apart, less than "
+                      f"the train's wheel spread {spread:.4g} m plus {MEMORY_LENGTH:g} m of the "
+                      "structure's memory: equal cells repeat the profile every 2π/ΔΩ, so "
+                      "wheels that far apart meet correlated irregularities (aliasing, "
+                      "docs/irregularity.md); keep every cell within "
+                      f"2π/{spread + MEMORY_LENGTH:.4g} m = "
+                      f"{2.0 * math.pi / (spread + MEMORY_LENGTH):.4g} rad/m "
+                      "(irregularity.grid = 'hybrid' with irregularity.max_spacing = 0 and "
+                      "irregularity.n_wavenumbers = 0 does)", WavenumberGridWarning, stacklevel=4)
 
 
 def _warn_cutoffs(case: Case, f_max: float, band: str) -> None:

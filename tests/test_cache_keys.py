@@ -36,11 +36,12 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 import scipy.sparse as sp
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from modaltsb.cache import DiskCache
 from modaltsb.case import Approach, Bridge, Reduction, Track, load_case
+from modaltsb.errors import CaseError
 from modaltsb.reduction import synthesis
 from modaltsb.reduction.synthesis import build_structure, component_reduction
 from modaltsb.solvers import deterministic
@@ -247,7 +248,10 @@ def test_warm_caches_give_the_structure_built_from_scratch(change):
     base, dict_cache, disk, S_base = w["base"], w["dict"], w["disk"], w["structure"]
     new = base
     for dotted, factor, index in change:
-        new = new.replace({dotted: perturb(new, dotted, factor, index)})
+        try:
+            new = new.replace({dotted: perturb(new, dotted, factor, index)})
+        except CaseError:       # a combination the case refuses (e.g. a static residual
+            assume(False)       # on full system damping) is no structure to cache
     fresh = build_structure(new, {})
     base_parts = {p.placement.kind: p for p in S_base.parts}
     for cache in (dict_cache, disk):

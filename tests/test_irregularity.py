@@ -17,10 +17,15 @@ from modaltsb.errors import CaseError
 from modaltsb.interaction.irregularity import (
     COMPONENTS,
     DEFAULT_MAX_SPACING,
+    LONG_WAVE_RATIO,
+    MEMORY_LENGTH,
     RAIL_MAP,
     Modulation,
     TabulatedSpectrum,
+    aliasing_spacing,
+    automatic_count,
     check_band,
+    default_spacing,
     interference_spacing,
     psd_per_cycle,
     pseudo_excitation,
@@ -338,6 +343,110 @@ def test_hybrid_cap_and_count():
     Om_h, dO_h = wavenumber_grid(50.0, 100.0, 100, max_spacing=1.0)
     Om_l, dO_l = wavenumber_grid(50.0, 100.0, 100, kind="log_wavelength")
     np.testing.assert_allclose(Om_h, Om_l, rtol=1e-14)
+
+
+def _two_wheel_variance(Omega, dOmega, D):
+    """σ² of z(x) + z(x − D) on a grid, under S(Ω) Ω⁴ (German low vertical): the
+    midpoint rule of 2 ∫ S Ω⁴ (1 + cos ΩD) dΩ."""
+    S = spectrum("german_low", "vertical")(Omega) * Omega**4
+    return 2.0 * np.sum(S * dOmega * (1.0 + np.cos(Omega * D)))
+
+
+def test_equal_cells_alias_wheels_one_period_apart():
+    """Two wheels D apart, the acceleration-weighted German spectrum on 1–80 m: σ² of the
+    sum of their irregularities against the closed form by QAWO (scipy's Fourier-weight
+    quadrature).  Equal cells of width h repeat the profile every 2π/h: wheels that far
+    apart meet the same irregularity.  The grid of the default cap for the default train
+    (2π/(spread + MEMORY_LENGTH)) keeps σ² within 0.5 % for every D up to the wheel spread;
+    the former cap 2π/(4 × 32.5 m) errs by more than 30 % at D = 2π/h (130.6 m)."""
+    from modaltsb.case import load_case
+    from modaltsb.vehicle.train import wheel_spread
+
+    a, b = TWO_PI / 80.0, TWO_PI / 1.0
+    f = lambda O: spectrum("german_low", "vertical")(O) * O**4          # noqa: E731
+    total = integrate.quad(f, a, b, limit=200)[0]
+
+    def exact(D):
+        if D == 0.0:
+            return 4.0 * total
+        return 2.0 * (total + integrate.quad(f, a, b, weight="cos", wvar=D, limit=400)[0])
+
+    spread = wheel_spread(load_case())
+    cap = default_spacing(spread)
+    assert cap == pytest.approx(TWO_PI / (spread + MEMORY_LENGTH), rel=1e-14)
+    grid = wavenumber_grid(1.0, 80.0, automatic_count(1.0, 80.0, cap), "hybrid", cap)
+    worst = max(abs(_two_wheel_variance(*grid, D) - exact(D)) / exact(0.0)
+                for D in np.linspace(0.0, spread, 241))
+    assert worst < 5e-3, worst
+    old = wavenumber_grid(1.0, 80.0, 200, "hybrid", DEFAULT_MAX_SPACING)
+    period = TWO_PI / np.max(old.dOmega)
+    assert period < spread
+    aliased = abs(_two_wheel_variance(*old, period) - exact(period)) / exact(0.0)
+    assert aliased > 0.3, aliased
+
+
+def test_automatic_count_is_the_smallest_grid_meeting_both_resolutions():
+    """n = automatic_count: the hybrid grid of n cells keeps every ΔΩ ≤ cap and
+    ΔΩ/Ω ≤ LONG_WAVE_RATIO; n − 1 cells break one of the two (the cap by refusal)."""
+    for band, cap in (((1.0, 80.0), default_spacing(189.8)), ((1.0, 80.0), DEFAULT_MAX_SPACING),
+                      ((2.0, 80.0), DEFAULT_MAX_SPACING), ((0.5, 200.0), 0.1),
+                      ((50.0, 100.0), 1.0)):
+        n = automatic_count(*band, cap)
+        Om, dO = wavenumber_grid(*band, n, "hybrid", cap)
+        assert np.max(dO) <= cap * (1 + 1e-12) and np.max(dO / Om) <= LONG_WAVE_RATIO
+        try:
+            Om, dO = wavenumber_grid(*band, n - 1, "hybrid", cap)
+        except CaseError:
+            continue                                            # the cap needs n cells
+        assert np.max(dO / Om) > LONG_WAVE_RATIO, (band, cap, n)
+    assert default_spacing(0.0) == DEFAULT_MAX_SPACING          # short trains: the old cap
+    assert aliasing_spacing(189.8, 60.0) == pytest.approx(TWO_PI / 249.8, rel=1e-15)
+    with pytest.raises(CaseError, match="spread = -1.0 m must be finite and >= 0"):
+        aliasing_spacing(-1.0)
+    with pytest.raises(CaseError, match="needs a positive length"):
+        aliasing_spacing(0.0, 0.0)
+    with pytest.raises(CaseError, match="at most 20000 are allowed"):
+        automatic_count(0.01, 1000.0, 1e-3)
+
+
+def test_case_grid_follows_the_train():
+    """irregularity_grid: n_wavenumbers = 0 and max_spacing = 0 give the automatic count at
+    the train's cap; an explicit count below the cap's minimum is refused, naming both
+    counts; 0 is refused for the other grid kinds; cells that alias the train's wheels
+    warn (WavenumberGridWarning), the default grid does not."""
+    import warnings
+
+    from modaltsb.case import WavenumberGridWarning, load_case
+    from modaltsb.run import check_case
+    from modaltsb.solvers.random_common import irregularity_grid
+    from modaltsb.vehicle.train import wheel_spread
+
+    case = load_case(overrides={"analysis.method": "pem"})
+    assert case.irregularity.n_wavenumbers == 0 and case.irregularity.max_spacing == 0.0
+    spread = wheel_spread(case)
+    cap = TWO_PI / (spread + MEMORY_LENGTH)
+    Om, dO = irregularity_grid(case)
+    n = automatic_count(1.0, 80.0, cap)
+    np.testing.assert_array_equal(Om, wavenumber_grid(1.0, 80.0, n, "hybrid", cap).Omega)
+    needed = math.ceil((TWO_PI - TWO_PI / 80.0) / cap)
+    with pytest.raises(CaseError, match=f"n_wavenumbers = 200 is too small.*at least {needed} "
+                                        f"are needed; 0 \\(automatic\\) gives {n}"):
+        irregularity_grid(case.replace({"irregularity.n_wavenumbers": 200}))
+    with pytest.raises(CaseError, match="n_wavenumbers = 0 \\(automatic\\) applies to "
+                                        "irregularity.grid = 'hybrid' only"):
+        irregularity_grid(case.replace({"irregularity.grid": "uniform"}))
+    with pytest.raises(CaseError, match="n_wavenumbers = 1 must be an integer >= 2"):
+        irregularity_grid(case.replace({"irregularity.n_wavenumbers": 1}))
+    one_car = case.replace({"train.cars": ["motor"]})
+    assert np.max(irregularity_grid(one_car).dOmega) <= DEFAULT_MAX_SPACING
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", WavenumberGridWarning)
+        check_case(case)
+        check_case(one_car)
+    old = case.replace({"irregularity.n_wavenumbers": 200,
+                        "irregularity.max_spacing": DEFAULT_MAX_SPACING})
+    with pytest.warns(WavenumberGridWarning, match="wheel spread 189.8 m plus 60 m"):
+        check_case(old)
 
 
 def test_grid_errors():

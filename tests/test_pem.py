@@ -16,7 +16,7 @@ from scipy import integrate, special
 
 from modaltsb import load_case
 from modaltsb.errors import CaseError
-from modaltsb.interaction.irregularity import Modulation
+from modaltsb.interaction.irregularity import DEFAULT_MAX_SPACING, Modulation, automatic_count
 from modaltsb.run import run
 from modaltsb.solvers.pem import pseudo_moments, run_pem
 from modaltsb.solvers.random_common import (
@@ -432,7 +432,8 @@ def test_band_outside_fitted_range_refused(tmp_path):
     ok = random_setup(load_case(overrides={**base, "irregularity.spectrum": "table",
                                            "irregularity.table": str(table),
                                            "irregularity.allow_extrapolation": True}))
-    assert ok.S.shape == (1, 200)
+    # one sprung mass: the automatic count at the interference cap (no wheel spread)
+    assert ok.S.shape == (1, automatic_count(1.0, 80.0, DEFAULT_MAX_SPACING))
 
 
 def test_unknown_psd_name_refused():

@@ -62,6 +62,11 @@ __all__ = [
     "POINTS_PER_PERIOD",
     "DEFAULT_MAX_SPACING",
     "interference_spacing",
+    "MEMORY_LENGTH",
+    "LONG_WAVE_RATIO",
+    "aliasing_spacing",
+    "default_spacing",
+    "automatic_count",
     "WavenumberGrid",
     "wavenumber_grid",
     "Modulation",
@@ -98,6 +103,15 @@ def _positive_float(value, key: str, unit: str) -> float:
     value = float(value)
     if not (math.isfinite(value) and value > 0.0):
         raise CaseError(f"{key} = {value!r} {unit} must be finite and > 0")
+    return value
+
+
+def _nonnegative_float(value, key: str, unit: str) -> float:
+    if not _is_real(value):
+        raise CaseError(f"{key} = {value!r} must be a number [{unit}]")
+    value = float(value)
+    if not (math.isfinite(value) and value >= 0.0):
+        raise CaseError(f"{key} = {value!r} {unit} must be finite and >= 0")
     return value
 
 
@@ -155,6 +169,8 @@ def check_band(spectrum, lambda_min: float, lambda_max: float, allow_extrapolati
 # Wavenumber grids
 # --------------------------------------------------------------------------------------
 
+#: The largest count :func:`automatic_count` returns (the case key's upper bound).
+MAX_AUTOMATIC_COUNT: int = 20000
 #: Grid kinds accepted by :func:`wavenumber_grid`.
 GRID_KINDS: tuple[str, ...] = ("uniform", "log_wavelength", "hybrid")
 #: Longest wheel distance whose interference the default hybrid cap resolves [m]: one
@@ -188,8 +204,115 @@ def interference_spacing(distance: float, points_per_period: float = POINTS_PER_
     return 2.0 * math.pi / (m * s)
 
 
-#: Default hybrid cap ΔΩ_max = 2π/(4 × 32.5 m) ≈ 0.0483 rad/m.
+#: Interference cap ΔΩ_max = 2π/(4 × 32.5 m) ≈ 0.0483 rad/m: the hybrid grid's cap for a
+#: train whose wheels span less than 2π/ΔΩ_max − :data:`MEMORY_LENGTH` ≈ 70 m
+#: (:func:`default_spacing`).
 DEFAULT_MAX_SPACING: float = interference_spacing(REFERENCE_WHEEL_DISTANCE)
+#: Length added to a train's wheel spread for the structure's memory [m]: the response at
+#: t still carries the irregularity the wheels met this far behind them (0.72 s at
+#: 300 km/h; docs/irregularity.md, "Aliasing of distant wheels").
+MEMORY_LENGTH: float = 60.0
+#: ΔΩ_k/Ω_k of the geometric cells of an automatic count (:func:`automatic_count`): the
+#: default's 200 cells had 0.0294, measured within 0.25 % of σ_max for every standard
+#: response against 600 cells (docs/performance.md, "Defaults from evidence").
+LONG_WAVE_RATIO: float = 0.03
+
+
+def aliasing_spacing(spread: float, memory: float = MEMORY_LENGTH) -> float:
+    """Largest ΔΩ [rad/m] of equal cells that keeps distant wheels uncorrelated.
+
+    Equal cells of width h make the synthesised profile (and the midpoint rule of PEM)
+    periodic in x with period 2π/h: wheels 2π/h apart meet the same irregularity. The
+    period must exceed the longest distance over which a response gathers the profile,
+    the train's wheel spread plus the structure's memory: h ≤ 2π/(spread + memory).
+
+    Parameters
+    ----------
+    spread : float
+        Distance between the first and the last wheel of the train [m], ≥ 0.
+    memory : float
+        Length for the structure's memory [m], ≥ 0 (:data:`MEMORY_LENGTH`).
+
+    Returns
+    -------
+    float
+        ΔΩ_max [rad/m].
+    """
+    total = _nonnegative_float(spread, "spread", "m") + _nonnegative_float(memory, "memory", "m")
+    if not total > 0.0:
+        raise CaseError("spread + memory = 0 m: the aliasing rule needs a positive length")
+    return 2.0 * math.pi / total
+
+
+def default_spacing(spread: float) -> float:
+    """The hybrid grid's cap when ``irregularity.max_spacing = 0`` [rad/m].
+
+    min(:data:`DEFAULT_MAX_SPACING`, :func:`aliasing_spacing` (spread)): four cells per
+    period of the interference between wheels up to one span apart, and a period 2π/ΔΩ of
+    the equal cells beyond the train's wheel spread and the structure's memory.
+
+    Parameters
+    ----------
+    spread : float
+        The train's wheel spread [m], ≥ 0.
+
+    Returns
+    -------
+    float
+        ΔΩ_max [rad/m].
+    """
+    return min(DEFAULT_MAX_SPACING, aliasing_spacing(spread))
+
+
+def automatic_count(lambda_min: float, lambda_max: float, max_spacing: float,
+                    ratio: float = LONG_WAVE_RATIO) -> int:
+    """The smallest hybrid grid with every ΔΩ_k ≤ ``max_spacing`` and ΔΩ_k/Ω_k ≤ ``ratio``.
+
+    ``irregularity.n_wavenumbers = 0``: the count follows from two resolutions, the
+    relative one at long wavelengths (where the spectra fall as Ω⁻² to Ω⁻⁴) and the cap
+    at short ones.
+
+    Parameters
+    ----------
+    lambda_min, lambda_max : float
+        Wavelength band [m].
+    max_spacing : float
+        Cap on ΔΩ [rad/m], > 0.
+    ratio : float
+        Largest ΔΩ_k/Ω_k [-], > 0 (:data:`LONG_WAVE_RATIO`).
+
+    Returns
+    -------
+    int
+        The count n (the grid is ``wavenumber_grid(lambda_min, lambda_max, n, "hybrid",
+        max_spacing)``).
+    """
+    lambda_min, lambda_max = _band(lambda_min, lambda_max)
+    cap = _positive_float(max_spacing, "irregularity.max_spacing", "rad/m")
+    rho = _positive_float(ratio, "ratio", "-")
+    Omega_min, Omega_max = 2.0 * math.pi / lambda_max, 2.0 * math.pi / lambda_min
+
+    def fine(n: int) -> bool:
+        g = wavenumber_grid(lambda_min, lambda_max, n, "hybrid", cap)
+        return bool(np.max(g.dOmega / g.Omega) <= rho)
+
+    lo = max(2, math.ceil((Omega_max - Omega_min) / cap * (1.0 - 1e-12)))
+    if fine(lo):
+        return lo
+    # a geometric grid alone meets the ratio with this many cells: the hybrid one too
+    hi = lo + math.ceil(math.log(Omega_max / Omega_min) / math.log1p(rho)) + 1
+    if hi > MAX_AUTOMATIC_COUNT:
+        raise CaseError(f"irregularity.n_wavenumbers = 0 (automatic) needs about {hi} "
+                        f"wavenumbers for the band [{lambda_min:g}, {lambda_max:g}] m with a "
+                        f"spacing cap of {cap:.4g} rad/m; at most {MAX_AUTOMATIC_COUNT} are "
+                        "allowed: narrow the band or set irregularity.max_spacing")
+    while hi - lo > 1:          # fine(lo) is False, fine(hi) True
+        mid = (lo + hi) // 2
+        if fine(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi
 
 
 class WavenumberGrid(NamedTuple):

@@ -34,7 +34,9 @@ from modaltsb.case import Case
 from modaltsb.errors import CaseError
 from modaltsb.interaction.irregularity import (
     WavenumberGrid,
+    automatic_count,
     check_band,
+    default_spacing,
     rail_map,
     read_psd_table,
     spectrum,
@@ -50,6 +52,7 @@ from modaltsb.solvers.deterministic import (
     standard_outputs,
 )
 from modaltsb.solvers.system import StepRecord
+from modaltsb.vehicle.train import wheel_spread
 
 __all__ = [
     "RandomSetup",
@@ -171,21 +174,59 @@ def irregularity_spectra(case: Case) -> dict:
 def irregularity_grid(case: Case) -> WavenumberGrid:
     """The wavenumber grid of the case.
 
+    ``irregularity.max_spacing = 0`` takes the hybrid grid's cap from the train
+    (:func:`~modaltsb.interaction.irregularity.default_spacing` of its wheel spread), and
+    ``irregularity.n_wavenumbers = 0`` the count
+    (:func:`~modaltsb.interaction.irregularity.automatic_count`; hybrid grid only).
+
     Parameters
     ----------
     case : Case
         Uses ``irregularity.wavelength_min``, ``wavelength_max`` [m], ``n_wavenumbers``,
-        ``grid`` and ``max_spacing`` [rad m-1] (0: the default cap of the hybrid grid).
+        ``grid`` and ``max_spacing`` [rad m-1], and the train (``train.cars``).
 
     Returns
     -------
     WavenumberGrid
         (Omega, dOmega) [rad m-1].
+
+    Raises
+    ------
+    CaseError
+        For an automatic count on a grid other than hybrid, or an explicit count too small
+        for the cap (the message gives the minimum and the automatic count).
     """
     ir = case.irregularity
-    cap = ir.max_spacing if ir.max_spacing > 0 else None   # refused unless hybrid
-    return wavenumber_grid(ir.wavelength_min, ir.wavelength_max, ir.n_wavenumbers, ir.grid,
-                           cap)
+    n = ir.n_wavenumbers
+    if n == 1:
+        raise CaseError("irregularity.n_wavenumbers = 1 must be an integer >= 2 (or 0: "
+                        "automatic)")
+    if ir.grid != "hybrid":
+        if n == 0:
+            raise CaseError(f"irregularity.n_wavenumbers = 0 (automatic) applies to "
+                            f"irregularity.grid = 'hybrid' only (got {ir.grid!r}): give the "
+                            "count (an integer >= 2)")
+        cap = ir.max_spacing if ir.max_spacing > 0 else None   # refused unless hybrid
+        return wavenumber_grid(ir.wavelength_min, ir.wavelength_max, n, ir.grid, cap)
+    if ir.max_spacing > 0:
+        cap, where = ir.max_spacing, "irregularity.max_spacing"
+    else:
+        spread = wheel_spread(case)
+        cap = default_spacing(spread)
+        where = (f"the default cap for a train whose wheels span {spread:.4g} m, "
+                 "irregularity.max_spacing = 0")
+    auto = automatic_count(ir.wavelength_min, ir.wavelength_max, cap)
+    if n == 0:
+        n = auto
+    else:
+        Omega_span = 2.0 * math.pi * (1.0 / ir.wavelength_min - 1.0 / ir.wavelength_max)
+        needed = math.ceil(Omega_span / cap * (1.0 - 1e-12))
+        if n < needed:
+            raise CaseError(f"irregularity.n_wavenumbers = {n} is too small for the band "
+                            f"[{ir.wavelength_min:g}, {ir.wavelength_max:g}] m with a spacing "
+                            f"cap of {cap:.4g} rad/m ({where}; docs/irregularity.md): at "
+                            f"least {needed} are needed; 0 (automatic) gives {auto}")
+    return wavenumber_grid(ir.wavelength_min, ir.wavelength_max, n, "hybrid", cap)
 
 
 def input_map(run: RunSetup, components) -> np.ndarray:

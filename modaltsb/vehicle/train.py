@@ -28,7 +28,8 @@ from modaltsb.vehicle.axle_loads import AxleLoadTrain, hslm
 from modaltsb.vehicle.parameters import BUILTIN_CARS, Car23Parameters
 from modaltsb.vehicle.sprung_mass import SprungMassVehicle
 
-__all__ = ["VehicleBlock", "vehicle_spec", "build_train", "validate_train", "BUILTINS"]
+__all__ = ["VehicleBlock", "vehicle_spec", "build_train", "wheel_spread", "validate_train",
+           "BUILTINS"]
 
 BUILTINS = tuple(BUILTIN_CARS) + tuple(f"hslm_a{i}" for i in range(1, 11))
 KINDS = ("car23", "axle_loads", "sprung_mass")
@@ -336,3 +337,21 @@ def build_train(case, v: float) -> list[tuple[VehicleBlock, float]]:
         front -= b.length + case.train.gap
     shift = -case.analysis.run_in - out[0][1] - out[0][0].axle_x[0]
     return [(b, x + shift) for b, x in out]
+
+
+def wheel_spread(case) -> float:
+    """Distance between the first and the last axle of ``train.cars`` [m].
+
+    Parameters
+    ----------
+    case : Case
+        The case (``train.cars``, ``train.gap`` and the vehicles' axle positions).
+
+    Returns
+    -------
+    float
+        max x − min x over every axle of the train at one instant [m].
+    """
+    x = np.concatenate([front + b.axle_x for b, front in build_train(case, case.analysis.speed_kmh
+                                                                     / 3.6)])
+    return float(x.max() - x.min())

@@ -14,7 +14,7 @@ starting the cluster, the structure's reduction (computed once for all points) a
 combine from the point files.
 
 ``pem``: the default case's PEM speed sweep (the embedded default case with
-``analysis.method = "pem"``: exact FE, 200 wavenumbers × 4 components, Δt = 0.5 ms),
+``analysis.method = "pem"``: exact FE, the automatic 296 wavenumbers × 4 components, Δt = 0.5 ms),
 200–350 km/h every 10 km/h (16 points), with 1 and with 2 workers.  A point takes hours
 here, so the sweep is **measured on a shortened case and extrapolated**: the sweep runs over
 ``--pem-speeds`` (default the two ends, 200 and 350 km/h) with ``analysis.duration`` of

@@ -13,10 +13,10 @@ otherwise extrapolated along c/√(2N) from the measured N; the cost ratio at th
 
 Small default: rigid track (the vehicle alone), one trailer at 200 km/h, the vertical
 profile on 8 wavenumbers, 0.1 s, N = 8 and 32.  ``--full``: the default case (nine spans,
-eight cars, four components, 200 wavenumbers) with ``analysis.method = "pem"``; hours on
-the project's machine today (docs/random.md).  With ``--full`` every run is saved in
-``docs/results/runs/`` and read back when a study runs the same case again (the README
-lists those runs with their ``history``).
+eight cars, four components, the automatic 296 wavenumbers) with
+``analysis.method = "pem"``; hours on the project's machine today (docs/random.md).  With
+``--full`` every run is saved in ``docs/results/runs/`` and read back when a study runs the
+same case again (the README lists those runs with their ``history``).
 """
 
 from __future__ import annotations

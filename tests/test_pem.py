@@ -160,7 +160,8 @@ def test_quarter_car_stationary_sigma(quarter_car):
         # < 1e-3; Newmark with dt = 5e-4 s errs by (ωΔt)²/12 < 3e-3 on the band's top
         tail = sig[ds.time.values > 2.5]
         assert np.allclose(tail**2, grid, rtol=3e-3), name
-        # the default hybrid grid (200 cells) against the continuous integral
+        # the default hybrid grid (automatic count: 198 cells for one mass) against the
+        # continuous integral
         assert grid == pytest.approx(ref, rel=5e-3), name
         if name == "carbody_acc_z":
             # the evolutionary PSD at the end is the stationary |H|² S at every Ω_k

@@ -467,6 +467,24 @@ def _live_components(case: Case, blocks) -> int:
     return int(np.sum(np.any(T != 0.0, axis=0)))
 
 
+def _parity_groups(case: Case, blocks) -> list[int]:
+    """Live components per mirror parity group of PEM (``solvers.pem._parity_blocks``): the
+    symmetric ones (vertical, gauge), the antisymmetric ones (alignment, cross level), any
+    other; empty groups left out."""
+    import numpy as np
+
+    from modaltsb.interaction.irregularity import rail_map
+
+    row = {("Z", "left"): 0, ("Z", "right"): 1, ("Y", "left"): 2, ("Y", "right"): 3}
+    rows = sorted({row[(d, s)] for b, _ in blocks for d, s in zip(b.input_dir, b.input_side)})
+    T = rail_map(tuple(case.irregularity.components))      # (Z_L, Z_R, Y_L, Y_R) × C
+    live = np.any(T[rows] != 0.0, axis=0) if rows else np.zeros(T.shape[1], bool)
+    sym = live & (T[0] == T[1]) & (T[2] == -T[3])
+    anti = live & (T[0] == -T[1]) & (T[2] == T[3]) & ~sym
+    other = live & ~sym & ~anti
+    return [int(g.sum()) for g in (sym, anti, other) if g.any()]
+
+
 def _monte_carlo_halves(case: Case, blocks, whole: bool) -> tuple[int, int]:
     """(half runs per block, halves per sample) of a Monte Carlo run
     (:mod:`modaltsb.solvers.montecarlo`): the mean and the symmetric components (vertical,
@@ -637,10 +655,15 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
         C, K = _live_components(case, blocks), n_k
         pseudo = C * K
         share = per_block if workers <= 1 else max(1, min(per_block, -(-pseudo // workers)))
-        n_blocks = max(1, -(-pseudo // share))
+        # on the mirror halves each parity group is cut into blocks of its own
+        mirrored = (r.method == "none" and not modal and n_dofs > 0
+                    and not case.irregularity.profile)
+        groups = [g * K for g in _parity_groups(case, blocks)] if mirrored else [pseudo]
+        n_blocks = max(1, sum(-(-g // share) for g in groups))
         n_col = 2 * pseudo + 1
         block_cols = 2 * min(share, pseudo) + 1
-        col_text = f"2 × {C} components × {K:,} wavenumbers + the mean"
+        auto = " (automatic)" if case.irregularity.n_wavenumbers == 0 else ""
+        col_text = f"2 × {C} components × {K:,} wavenumbers{auto} + the mean"
     elif method == "monte_carlo":
         N = a.n_samples
         B = max(1, per_block - 1)

@@ -14,6 +14,7 @@ import xarray as xr
 
 import modaltsb.estimate
 import modaltsb.solvers.deterministic
+import modaltsb.solvers.random_common
 from modaltsb.case import case_to_dict, load_case, schema
 from modaltsb.cli import PAPER, case_template, main
 from modaltsb.errors import SolverError
@@ -253,6 +254,32 @@ def test_pem_columns_are_those_the_run_integrates():
     assert 0 < live < 4                              # a sprung mass feels no alignment
     est = estimate(case)
     assert est.n_columns == 2 * live * 150 + 1 and est.n_blocks >= 1
+
+
+def test_pem_blocks_are_those_the_run_cuts():
+    """On the mirror halves PEM cuts each parity group (vertical and gauge; alignment and
+    cross level) into blocks of its own: the estimate counts the same blocks as
+    ``pem._parity_blocks`` for block sizes that do not divide the groups evenly."""
+    from modaltsb.solvers.parallel import columns_for_workers
+    from modaltsb.solvers.pem import _parity_blocks
+    from modaltsb.solvers.random_common import columns_per_block, random_setup
+
+    base = {**ONE_SPAN, "reduction.method": "none", "analysis.method": "pem",
+            "irregularity.grid": "log_wavelength", "irregularity.n_wavenumbers": 37,
+            "analysis.duration": 0.05}
+    rsr = random_setup(load_case(overrides={**base, "analysis.workers": 1}))
+    assert rsr.run.model.mirror is not None
+    cols = np.array([(c, k) for c in range(4) for k in range(37)])
+    n = rsr.run.model.n_s + rsr.run.model.n_v + 3 * rsr.run.model.n_r
+    for workers, per_block in ((1, 30), (2, 30), (2, 50), (1, 200)):
+        # the block memory that gives per_block columns (columns_per_block's rule)
+        mb = (per_block + 0.5) * 16 * modaltsb.solvers.random_common._ARRAYS_PER_COLUMN * n
+        case = load_case(overrides={**base, "analysis.workers": workers,
+                                    "analysis.block_memory_mb": mb / 2**20})
+        B = columns_per_block(random_setup(case).run)
+        assert B == per_block
+        blocks, _ = _parity_blocks(rsr, cols, columns_for_workers(len(cols), B, workers))
+        assert estimate(case).n_blocks == len(blocks), (workers, per_block)
 
 
 def test_monte_carlo_estimate_counts_its_halves_and_the_window():

@@ -10,6 +10,7 @@ import pytest
 from scipy import special, stats
 
 from modaltsb import load_case
+from modaltsb.case import WavenumberGridWarning
 from modaltsb.errors import CaseError, SolverError
 from modaltsb.interaction.irregularity import sample_profiles
 from modaltsb.run import run
@@ -248,6 +249,9 @@ def test_pem_agrees_with_monte_carlo(monkeypatch):
     """
     with warnings.catch_warnings():
         warnings.simplefilter("error")         # mean P − 3σ_P stays > 0: linear model valid
+        # the short grid aliases distant wheels, for PEM and the samples alike (the samples
+        # are drawn on PEM's grid): the comparison holds on any grid
+        warnings.simplefilter("ignore", WavenumberGridWarning)
         pem = run_pem(load_case(overrides={**SHORT, "analysis.method": "pem"}))
         got = record_family_statistics(monkeypatch, family_weights(pem))
         mc = run(load_case(overrides={**SHORT, "analysis.method": "monte_carlo"}))

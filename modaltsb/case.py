@@ -334,8 +334,8 @@ class Irregularity:
     wavelength_min: float = key("shortest wavelength of the band", "m", gt=0)
     wavelength_max: float = key("longest wavelength of the band", "m", gt=0)
     n_wavenumbers: int = key("wavenumbers of the grid (0: automatic from the resolution rules "
-                             "of docs/irregularity.md, hybrid grid; else >= 2)", "1", ge=0,
-                             le=20000)
+                             "of docs/irregularity.md, hybrid grid)", "1", ge=2, le=20000,
+                             zero=True)
     grid: str = key("wavenumber grid: log-spaced in wavelength with the spacing capped at "
                     "short wavelengths (hybrid), log-spaced, uniform", "-",
                     choices=("hybrid", "log_wavelength", "uniform"))

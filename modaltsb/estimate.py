@@ -654,10 +654,11 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
     if method == "pem":
         C, K = _live_components(case, blocks), n_k
         pseudo = C * K
-        share = per_block if workers <= 1 else max(1, min(per_block, -(-pseudo // workers)))
+        # the run shares the columns among the workers asked for, not the cores
+        asked = max(1, resolve_workers(a.workers))
+        share = per_block if asked <= 1 else max(1, min(per_block, -(-pseudo // asked)))
         # on the mirror halves each parity group is cut into blocks of its own
-        mirrored = (r.method == "none" and not modal and n_dofs > 0
-                    and not case.irregularity.profile)
+        mirrored = r.method == "none" and not modal and n_dofs > 0
         groups = [g * K for g in _parity_groups(case, blocks)] if mirrored else [pseudo]
         n_blocks = max(1, sum(-(-g // share) for g in groups))
         n_col = 2 * pseudo + 1

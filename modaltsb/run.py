@@ -224,16 +224,15 @@ def _check_spectra(case: Case) -> None:
 def _warn_grid(case: Case) -> None:
     """:class:`WavenumberGridWarning` when the cells alias distant wheels (aliasing rule)."""
     from modaltsb.interaction.irregularity import MEMORY_LENGTH
-    from modaltsb.solvers.random_common import irregularity_grid
-    from modaltsb.vehicle.train import wheel_spread
+    from modaltsb.solvers.random_common import gathered_spread, irregularity_grid
     h = float(np.max(irregularity_grid(case).dOmega))
-    period, spread = 2.0 * math.pi / h, wheel_spread(case)
+    period, spread = 2.0 * math.pi / h, gathered_spread(case)
     if period < spread + MEMORY_LENGTH:
-        warnings.warn(f"irregularity: wavenumber cells up to {h:.4g} rad/m wide resolve the "
-                      f"interference of wheels up to 2π/ΔΩ = {period:.4g} m apart, less than "
-                      f"the train's wheel spread {spread:.4g} m plus {MEMORY_LENGTH:g} m of the "
-                      "structure's memory: equal cells repeat the profile every 2π/ΔΩ, so "
-                      "wheels that far apart meet correlated irregularities (aliasing, "
+        warnings.warn(f"irregularity: wavenumber cells up to {h:.4g} rad/m wide repeat the "
+                      f"profile every 2π/ΔΩ = {period:.4g} m (exactly where they are equal), "
+                      f"less than the train's wheel spread {spread:.4g} m plus "
+                      f"{MEMORY_LENGTH:g} m of the structure's memory: wheels that far apart "
+                      "meet correlated irregularities (aliasing, "
                       "docs/irregularity.md); keep every cell within "
                       f"2π/{spread + MEMORY_LENGTH:.4g} m = "
                       f"{2.0 * math.pi / (spread + MEMORY_LENGTH):.4g} rad/m "

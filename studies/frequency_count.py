@@ -61,7 +61,7 @@ def main(full: bool = False, outdir=None, overrides=None, counts=None, grids=Non
     overrides : dict or list of str, optional
         Case keys applied last (dotted keys, or ``KEY=VALUE`` strings as ``--set``).
     counts : sequence of int, optional
-        Wavenumber counts (default 4; full 100, 150, 200, 300, 400).
+        Wavenumber counts (default 4; full 250, 296, 350, 400).
     grids : sequence of str, optional
         Grid kinds (default log_wavelength, uniform; full hybrid, log_wavelength, uniform).
     reference : tuple, optional

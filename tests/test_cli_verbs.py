@@ -271,7 +271,8 @@ def test_pem_blocks_are_those_the_run_cuts():
     assert rsr.run.model.mirror is not None
     cols = np.array([(c, k) for c in range(4) for k in range(37)])
     n = rsr.run.model.n_s + rsr.run.model.n_v + 3 * rsr.run.model.n_r
-    for workers, per_block in ((1, 30), (2, 30), (2, 50), (1, 200)):
+    # four workers asked on fewer cores: the run still shares the columns four ways
+    for workers, per_block in ((1, 30), (2, 30), (2, 50), (1, 200), (4, 30)):
         # the block memory that gives per_block columns (columns_per_block's rule)
         mb = (per_block + 0.5) * 16 * modaltsb.solvers.random_common._ARRAYS_PER_COLUMN * n
         case = load_case(overrides={**base, "analysis.workers": workers,

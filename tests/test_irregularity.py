@@ -405,7 +405,7 @@ def test_automatic_count_is_the_smallest_grid_meeting_both_resolutions():
         aliasing_spacing(-1.0)
     with pytest.raises(CaseError, match="needs a positive length"):
         aliasing_spacing(0.0, 0.0)
-    with pytest.raises(CaseError, match="at most 20000 are allowed"):
+    with pytest.raises(CaseError, match="needs more than 20000 wavenumbers"):
         automatic_count(0.01, 1000.0, 1e-3)
 
 
@@ -435,14 +435,19 @@ def test_case_grid_follows_the_train():
     with pytest.raises(CaseError, match="n_wavenumbers = 0 \\(automatic\\) applies to "
                                         "irregularity.grid = 'hybrid' only"):
         irregularity_grid(case.replace({"irregularity.grid": "uniform"}))
-    with pytest.raises(CaseError, match="n_wavenumbers = 1 must be an integer >= 2"):
-        irregularity_grid(case.replace({"irregularity.n_wavenumbers": 1}))
+    with pytest.raises(CaseError, match="irregularity.n_wavenumbers = 1"):
+        case.replace({"irregularity.n_wavenumbers": 1})
     one_car = case.replace({"train.cars": ["motor"]})
     assert np.max(irregularity_grid(one_car).dOmega) <= DEFAULT_MAX_SPACING
+    # on rigid track the cars are not coupled: one car's axles set the cap
+    rigid = case.replace({"track.kind": "rigid", "analysis.duration": 0.1})
+    np.testing.assert_array_equal(irregularity_grid(rigid).Omega,
+                                  irregularity_grid(one_car).Omega)
     with warnings.catch_warnings():
         warnings.simplefilter("error", WavenumberGridWarning)
         check_case(case)
         check_case(one_car)
+        check_case(rigid)
     old = case.replace({"irregularity.n_wavenumbers": 200,
                         "irregularity.max_spacing": DEFAULT_MAX_SPACING})
     with pytest.warns(WavenumberGridWarning, match="wheel spread 189.8 m plus 60 m"):

@@ -237,6 +237,11 @@ def aliasing_spacing(spread: float, memory: float = MEMORY_LENGTH) -> float:
     -------
     float
         ΔΩ_max [rad/m].
+
+    Raises
+    ------
+    CaseError
+        For a negative or non-finite length, or spread + memory = 0.
     """
     total = _nonnegative_float(spread, "spread", "m") + _nonnegative_float(memory, "memory", "m")
     if not total > 0.0:
@@ -286,6 +291,12 @@ def automatic_count(lambda_min: float, lambda_max: float, max_spacing: float,
     int
         The count n (the grid is ``wavenumber_grid(lambda_min, lambda_max, n, "hybrid",
         max_spacing)``).
+
+    Raises
+    ------
+    CaseError
+        For an invalid band, cap or ratio, or when more than :data:`MAX_AUTOMATIC_COUNT`
+        cells would be needed.
     """
     lambda_min, lambda_max = _band(lambda_min, lambda_max)
     cap = _positive_float(max_spacing, "irregularity.max_spacing", "rad/m")
@@ -302,10 +313,13 @@ def automatic_count(lambda_min: float, lambda_max: float, max_spacing: float,
     # a geometric grid alone meets the ratio with this many cells: the hybrid one too
     hi = lo + math.ceil(math.log(Omega_max / Omega_min) / math.log1p(rho)) + 1
     if hi > MAX_AUTOMATIC_COUNT:
-        raise CaseError(f"irregularity.n_wavenumbers = 0 (automatic) needs about {hi} "
-                        f"wavenumbers for the band [{lambda_min:g}, {lambda_max:g}] m with a "
-                        f"spacing cap of {cap:.4g} rad/m; at most {MAX_AUTOMATIC_COUNT} are "
-                        "allowed: narrow the band or set irregularity.max_spacing")
+        hi = MAX_AUTOMATIC_COUNT
+        if lo >= hi or not fine(hi):
+            raise CaseError(f"irregularity.n_wavenumbers = 0 (automatic) needs more than "
+                            f"{MAX_AUTOMATIC_COUNT} wavenumbers for the band "
+                            f"[{lambda_min:g}, {lambda_max:g}] m with a spacing cap of "
+                            f"{cap:.4g} rad/m: narrow the band or set "
+                            "irregularity.max_spacing")
     while hi - lo > 1:          # fine(lo) is False, fine(hi) True
         mid = (lo + hi) // 2
         if fine(mid):
@@ -397,8 +411,9 @@ def wavenumber_grid(
     max_spacing : float, optional
         Cap on ΔΩ [rad/m] for ``"hybrid"``; default :data:`DEFAULT_MAX_SPACING` =
         2π/(4 × 32.5 m) ≈ 0.0483 rad/m, i.e. four cells per period 2π/s of the
-        interference between wheels up to one span (s = 32.5 m) apart. Use
-        :func:`interference_spacing` for another train or bridge.
+        interference between wheels up to one span (s = 32.5 m) apart. A case's
+        ``irregularity.max_spacing = 0`` passes :func:`default_spacing` of its train
+        instead (``solvers.random_common.irregularity_grid``).
 
     Returns
     -------

@@ -52,13 +52,14 @@ from modaltsb.solvers.deterministic import (
     standard_outputs,
 )
 from modaltsb.solvers.system import StepRecord
-from modaltsb.vehicle.train import wheel_spread
+from modaltsb.vehicle.train import build_train, wheel_spread
 
 __all__ = [
     "RandomSetup",
     "random_setup",
     "irregularity_spectra",
     "irregularity_grid",
+    "gathered_spread",
     "input_map",
     "available_outputs",
     "DERIVED",
@@ -183,7 +184,8 @@ def irregularity_grid(case: Case) -> WavenumberGrid:
     ----------
     case : Case
         Uses ``irregularity.wavelength_min``, ``wavelength_max`` [m], ``n_wavenumbers``,
-        ``grid`` and ``max_spacing`` [rad m-1], and the train (``train.cars``).
+        ``grid`` and ``max_spacing`` [rad m-1], ``track.kind`` and the train
+        (``train.cars``, ``train.gap``, the vehicles' axles: :func:`gathered_spread`).
 
     Returns
     -------
@@ -193,14 +195,12 @@ def irregularity_grid(case: Case) -> WavenumberGrid:
     Raises
     ------
     CaseError
-        For an automatic count on a grid other than hybrid, or an explicit count too small
-        for the cap (the message gives the minimum and the automatic count).
+        For an automatic count on a grid other than hybrid, an explicit count too small for
+        the cap (the message gives the minimum and the automatic count), an automatic count
+        above 20 000, or an invalid band, count or cap (:func:`wavenumber_grid`).
     """
     ir = case.irregularity
     n = ir.n_wavenumbers
-    if n == 1:
-        raise CaseError("irregularity.n_wavenumbers = 1 must be an integer >= 2 (or 0: "
-                        "automatic)")
     if ir.grid != "hybrid":
         if n == 0:
             raise CaseError(f"irregularity.n_wavenumbers = 0 (automatic) applies to "
@@ -211,22 +211,49 @@ def irregularity_grid(case: Case) -> WavenumberGrid:
     if ir.max_spacing > 0:
         cap, where = ir.max_spacing, "irregularity.max_spacing"
     else:
-        spread = wheel_spread(case)
+        spread = gathered_spread(case)
         cap = default_spacing(spread)
-        where = (f"the default cap for a train whose wheels span {spread:.4g} m, "
+        where = (f"the default cap for wheels {spread:.4g} m apart, "
                  "irregularity.max_spacing = 0")
-    auto = automatic_count(ir.wavelength_min, ir.wavelength_max, cap)
     if n == 0:
-        n = auto
+        n = automatic_count(ir.wavelength_min, ir.wavelength_max, cap)
     else:
         Omega_span = 2.0 * math.pi * (1.0 / ir.wavelength_min - 1.0 / ir.wavelength_max)
         needed = math.ceil(Omega_span / cap * (1.0 - 1e-12))
         if n < needed:
+            try:
+                auto = (f"; 0 (automatic) gives "
+                        f"{automatic_count(ir.wavelength_min, ir.wavelength_max, cap)}")
+            except CaseError:
+                auto = ""
             raise CaseError(f"irregularity.n_wavenumbers = {n} is too small for the band "
                             f"[{ir.wavelength_min:g}, {ir.wavelength_max:g}] m with a spacing "
                             f"cap of {cap:.4g} rad/m ({where}; docs/irregularity.md): at "
-                            f"least {needed} are needed; 0 (automatic) gives {auto}")
+                            f"least {needed} are needed{auto}")
     return wavenumber_grid(ir.wavelength_min, ir.wavelength_max, n, "hybrid", cap)
+
+
+def gathered_spread(case: Case) -> float:
+    """The longest distance between two wheels whose irregularities one response gathers [m].
+
+    On a track or a bridge (``track.kind`` slab or none) every response can gather the
+    whole train: its wheel spread (:func:`~modaltsb.vehicle.train.wheel_spread`). On rigid
+    track the vehicles are not coupled: the largest spread of one vehicle's axles.
+
+    Parameters
+    ----------
+    case : Case
+        The case (``track.kind``, ``train.cars``, ``train.gap``, the vehicles' axles).
+
+    Returns
+    -------
+    float
+        The spread [m], ≥ 0.
+    """
+    if case.track.kind != "rigid":
+        return wheel_spread(case)
+    blocks = build_train(case, case.analysis.speed_kmh / 3.6)
+    return max(float(np.ptp(b.axle_x)) for b, _ in blocks)
 
 
 def input_map(run: RunSetup, components) -> np.ndarray:

@@ -29,6 +29,7 @@ from modaltsb.case import (
     CaseWarning,
     IgnoredKeyWarning,
     ModeCutoffWarning,
+    WavenumberGridWarning,
     case_to_toml,
     load_case,
 )
@@ -54,7 +55,8 @@ _STATUS, _ERROR, _WALL = "sweep_point_status", "sweep_point_error", "sweep_point
 _WARNINGS = "sweep_point_warnings"
 #: The warning categories a point file's warnings are read back as, by name.
 _CATEGORIES = {c.__name__: c for c in (UserWarning, RuntimeWarning, CaseWarning,
-                                       IgnoredKeyWarning, ModeCutoffWarning)}
+                                       IgnoredKeyWarning, ModeCutoffWarning,
+                                       WavenumberGridWarning)}
 
 
 def point_id(case: Case, keep_time: bool) -> str:

@@ -256,10 +256,12 @@ def test_pem_columns_are_those_the_run_integrates():
     assert est.n_columns == 2 * live * 150 + 1 and est.n_blocks >= 1
 
 
-def test_pem_blocks_are_those_the_run_cuts():
+@pytest.mark.parametrize("with_profile", [False, True])
+def test_pem_blocks_are_those_the_run_cuts(tmp_path, with_profile):
     """On the mirror halves PEM cuts each parity group (vertical and gauge; alignment and
-    cross level) into blocks of its own: the estimate counts the same blocks as
-    ``pem._parity_blocks`` for block sizes that do not divide the groups evenly."""
+    cross level) into blocks of its own, with a measured profile too (only the mean's
+    block runs whole): the estimate counts the same blocks as ``pem._parity_blocks`` for
+    block sizes that do not divide the groups evenly."""
     from modaltsb.solvers.parallel import columns_for_workers
     from modaltsb.solvers.pem import _parity_blocks
     from modaltsb.solvers.random_common import columns_per_block, random_setup
@@ -267,6 +269,14 @@ def test_pem_blocks_are_those_the_run_cuts():
     base = {**ONE_SPAN, "reduction.method": "none", "analysis.method": "pem",
             "irregularity.grid": "log_wavelength", "irregularity.n_wavenumbers": 37,
             "analysis.duration": 0.05}
+    if with_profile:
+        x = np.linspace(-40.0, 30.0, 141)
+        path = tmp_path / "profile.csv"
+        np.savetxt(path, np.column_stack([x] + [1e-4 * np.sin(x / (3.0 + i))
+                                                for i in range(4)]),
+                   delimiter=",", header="x,vertical,alignment,cross_level,gauge",
+                   comments="")
+        base["irregularity.profile"] = str(path)
     rsr = random_setup(load_case(overrides={**base, "analysis.workers": 1}))
     assert rsr.run.model.mirror is not None
     cols = np.array([(c, k) for c in range(4) for k in range(37)])

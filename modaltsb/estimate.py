@@ -453,36 +453,35 @@ def _profile_spacing(path: str) -> float | None:
     return float(np.min(dx))
 
 
-def _live_components(case: Case, blocks) -> int:
-    """Irregularity components that reach at least one wheel-rail input."""
+def _component_map(case: Case, blocks):
+    """The rail map T (Z_L, Z_R, Y_L, Y_R) × C, the components that reach at least one
+    wheel-rail input of the train (live), and the mirror-symmetric (vertical, gauge) and
+    antisymmetric (alignment, cross level) columns of T."""
     import numpy as np
 
     from modaltsb.interaction.irregularity import rail_map
 
     row = {("Z", "left"): 0, ("Z", "right"): 1, ("Y", "left"): 2, ("Y", "right"): 3}
     rows = sorted({row[(d, s)] for b, _ in blocks for d, s in zip(b.input_dir, b.input_side)})
-    if not rows:
-        return 0
-    T = rail_map(tuple(case.irregularity.components))[rows]
-    return int(np.sum(np.any(T != 0.0, axis=0)))
+    T = rail_map(tuple(case.irregularity.components))
+    live = np.any(T[rows] != 0.0, axis=0) if rows else np.zeros(T.shape[1], bool)
+    sym = (T[0] == T[1]) & (T[2] == -T[3])
+    anti = (T[0] == -T[1]) & (T[2] == T[3]) & ~sym
+    return T, live, sym, anti
+
+
+def _live_components(case: Case, blocks) -> int:
+    """Irregularity components that reach at least one wheel-rail input."""
+    return int(_component_map(case, blocks)[1].sum())
 
 
 def _parity_groups(case: Case, blocks) -> list[int]:
     """Live components per mirror parity group of PEM (``solvers.pem._parity_blocks``): the
     symmetric ones (vertical, gauge), the antisymmetric ones (alignment, cross level), any
     other; empty groups left out."""
-    import numpy as np
-
-    from modaltsb.interaction.irregularity import rail_map
-
-    row = {("Z", "left"): 0, ("Z", "right"): 1, ("Y", "left"): 2, ("Y", "right"): 3}
-    rows = sorted({row[(d, s)] for b, _ in blocks for d, s in zip(b.input_dir, b.input_side)})
-    T = rail_map(tuple(case.irregularity.components))      # (Z_L, Z_R, Y_L, Y_R) × C
-    live = np.any(T[rows] != 0.0, axis=0) if rows else np.zeros(T.shape[1], bool)
-    sym = live & (T[0] == T[1]) & (T[2] == -T[3])
-    anti = live & (T[0] == -T[1]) & (T[2] == T[3]) & ~sym
-    other = live & ~sym & ~anti
-    return [int(g.sum()) for g in (sym, anti, other) if g.any()]
+    _, live, sym, anti = _component_map(case, blocks)
+    groups = (live & sym, live & anti, live & ~sym & ~anti)
+    return [int(g.sum()) for g in groups if g.any()]
 
 
 def _monte_carlo_halves(case: Case, blocks, whole: bool) -> tuple[int, int]:
@@ -492,13 +491,11 @@ def _monte_carlo_halves(case: Case, blocks, whole: bool) -> tuple[int, int]:
     other; (1, 1) for a ``whole`` structure (modal, none) or a run with a profile."""
     import numpy as np
 
-    from modaltsb.interaction.irregularity import rail_map
-
     if whole or case.irregularity.profile:
         return 1, 1
-    T = rail_map(tuple(case.irregularity.components))      # (Z_L, Z_R, Y_L, Y_R) × C
-    anti = bool(np.any((T[0] == -T[1]) & (T[2] == T[3]) & np.any(T != 0.0, axis=0)))
-    sym = bool(np.any((T[0] == T[1]) & (T[2] == -T[3]) & np.any(T != 0.0, axis=0)))
+    T, _, sym, anti = _component_map(case, blocks)
+    nonzero = np.any(T != 0.0, axis=0)      # a column both sym and anti is all zero
+    anti, sym = bool(np.any(anti & nonzero)), bool(np.any(sym & nonzero))
     return 1 + anti, int(sym) + int(anti)
 
 

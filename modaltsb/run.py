@@ -164,8 +164,7 @@ def check_case(case: Case) -> RunPlan:
     v = a.speed_kmh / 3.6
     sources = {}
     if a.method in _RANDOM:
-        _check_spectra(case)
-        _warn_grid(case)
+        _warn_grid(case, _check_spectra(case))
         sources[f"v/irregularity.wavelength_min = {v / ir.wavelength_min:.4g} Hz"] = \
             v / ir.wavelength_min
     if ir.profile:
@@ -210,22 +209,24 @@ def check_case(case: Case) -> RunPlan:
     return RunPlan(v, f_exc, f_max, dt, n_steps, float(duration))
 
 
-def _check_spectra(case: Case) -> None:
-    """The spectrum of every component (a table read from its file) and the grid."""
+def _check_spectra(case: Case):
+    """The spectrum of every component (a table read from its file) and the grid (returned:
+    a WavenumberGrid)."""
     from modaltsb.interaction.irregularity import check_band, read_psd_table, spectrum
     from modaltsb.solvers.random_common import irregularity_grid
     ir = case.irregularity
     for c in ir.components:
         s = read_psd_table(ir.table, c) if ir.spectrum == "table" else spectrum(ir.spectrum, c)
         check_band(s, ir.wavelength_min, ir.wavelength_max, ir.allow_extrapolation)
-    irregularity_grid(case)
+    return irregularity_grid(case)
 
 
-def _warn_grid(case: Case) -> None:
-    """:class:`WavenumberGridWarning` when the cells alias distant wheels (aliasing rule)."""
+def _warn_grid(case: Case, grid) -> None:
+    """:class:`WavenumberGridWarning` when the cells of ``grid`` (the case's
+    WavenumberGrid) alias distant wheels (aliasing rule)."""
     from modaltsb.interaction.irregularity import MEMORY_LENGTH
-    from modaltsb.solvers.random_common import gathered_spread, irregularity_grid
-    h = float(np.max(irregularity_grid(case).dOmega))
+    from modaltsb.solvers.random_common import gathered_spread
+    h = float(np.max(grid.dOmega))
     period, spread = 2.0 * math.pi / h, gathered_spread(case)
     if period < spread + MEMORY_LENGTH:
         warnings.warn(f"irregularity: wavenumber cells up to {h:.4g} rad/m wide repeat the "

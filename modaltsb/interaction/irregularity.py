@@ -67,6 +67,7 @@ __all__ = [
     "aliasing_spacing",
     "default_spacing",
     "automatic_count",
+    "minimum_count",
     "WavenumberGrid",
     "wavenumber_grid",
     "Modulation",
@@ -97,21 +98,13 @@ def _is_real(value) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
-def _positive_float(value, key: str, unit: str) -> float:
+def _positive_float(value, key: str, unit: str, zero: bool = False) -> float:
+    """``value`` as a finite float > 0 (≥ 0 with ``zero``), else a CaseError naming ``key``."""
     if not _is_real(value):
         raise CaseError(f"{key} = {value!r} must be a number [{unit}]")
     value = float(value)
-    if not (math.isfinite(value) and value > 0.0):
-        raise CaseError(f"{key} = {value!r} {unit} must be finite and > 0")
-    return value
-
-
-def _nonnegative_float(value, key: str, unit: str) -> float:
-    if not _is_real(value):
-        raise CaseError(f"{key} = {value!r} must be a number [{unit}]")
-    value = float(value)
-    if not (math.isfinite(value) and value >= 0.0):
-        raise CaseError(f"{key} = {value!r} {unit} must be finite and >= 0")
+    if not (math.isfinite(value) and (value >= 0.0 if zero else value > 0.0)):
+        raise CaseError(f"{key} = {value!r} {unit} must be finite and {'>=' if zero else '>'} 0")
     return value
 
 
@@ -243,7 +236,8 @@ def aliasing_spacing(spread: float, memory: float = MEMORY_LENGTH) -> float:
     CaseError
         For a negative or non-finite length, or spread + memory = 0.
     """
-    total = _nonnegative_float(spread, "spread", "m") + _nonnegative_float(memory, "memory", "m")
+    total = (_positive_float(spread, "spread", "m", zero=True)
+             + _positive_float(memory, "memory", "m", zero=True))
     if not total > 0.0:
         raise CaseError("spread + memory = 0 m: the aliasing rule needs a positive length")
     return 2.0 * math.pi / total
@@ -267,6 +261,25 @@ def default_spacing(spread: float) -> float:
         ΔΩ_max [rad/m].
     """
     return min(DEFAULT_MAX_SPACING, aliasing_spacing(spread))
+
+
+def minimum_count(lambda_min: float, lambda_max: float, max_spacing: float) -> int:
+    """The fewest cells of width ≤ ``max_spacing`` [rad/m] that tile the band (to round-off).
+
+    Parameters
+    ----------
+    lambda_min, lambda_max : float
+        Wavelength band [m], 0 < lambda_min < lambda_max (not checked here).
+    max_spacing : float
+        Cap on ΔΩ [rad/m], > 0.
+
+    Returns
+    -------
+    int
+        ⌈(2π/λ_min − 2π/λ_max) / max_spacing⌉.
+    """
+    bandwidth = 2.0 * math.pi / lambda_min - 2.0 * math.pi / lambda_max
+    return math.ceil(bandwidth / max_spacing * (1.0 - 1e-12))
 
 
 def automatic_count(lambda_min: float, lambda_max: float, max_spacing: float,
@@ -307,7 +320,7 @@ def automatic_count(lambda_min: float, lambda_max: float, max_spacing: float,
         g = wavenumber_grid(lambda_min, lambda_max, n, "hybrid", cap)
         return bool(np.max(g.dOmega / g.Omega) <= rho)
 
-    lo = max(2, math.ceil((Omega_max - Omega_min) / cap * (1.0 - 1e-12)))
+    lo = max(2, minimum_count(lambda_min, lambda_max, cap))
     if fine(lo):
         return lo
     # a geometric grid alone meets the ratio with this many cells: the hybrid one too
@@ -451,7 +464,7 @@ def wavenumber_grid(
         if kind == "hybrid":
             cap = DEFAULT_MAX_SPACING if max_spacing is None else max_spacing
             if np.max(np.diff(edges)) > cap:
-                needed = math.ceil((Omega_max - Omega_min) / cap * (1.0 - 1e-12))
+                needed = minimum_count(lambda_min, lambda_max, cap)
                 if n < needed:
                     raise CaseError(
                         f"irregularity.n_wavenumbers = {n} is too small for the band "

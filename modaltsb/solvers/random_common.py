@@ -37,6 +37,7 @@ from modaltsb.interaction.irregularity import (
     automatic_count,
     check_band,
     default_spacing,
+    minimum_count,
     rail_map,
     read_psd_table,
     spectrum,
@@ -218,8 +219,7 @@ def irregularity_grid(case: Case) -> WavenumberGrid:
     if n == 0:
         n = automatic_count(ir.wavelength_min, ir.wavelength_max, cap)
     else:
-        Omega_span = 2.0 * math.pi * (1.0 / ir.wavelength_min - 1.0 / ir.wavelength_max)
-        needed = math.ceil(Omega_span / cap * (1.0 - 1e-12))
+        needed = minimum_count(ir.wavelength_min, ir.wavelength_max, cap)
         if n < needed:
             try:
                 auto = (f"; 0 (automatic) gives "
@@ -252,8 +252,8 @@ def gathered_spread(case: Case) -> float:
     """
     if case.track.kind != "rigid":
         return wheel_spread(case)
-    blocks = build_train(case, case.analysis.speed_kmh / 3.6)
-    return max(float(np.ptp(b.axle_x)) for b, _ in blocks)
+    return max(float(np.ptp(b.axle_x))
+               for b, _ in build_train(case, case.analysis.speed_kmh / 3.6))
 
 
 def input_map(run: RunSetup, components) -> np.ndarray:

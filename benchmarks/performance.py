@@ -276,13 +276,28 @@ def scaling(name: str, repeat: int) -> dict:
             [1e3 * c for c in costs], "slope": slope}
 
 
+def label(name: str) -> str:
+    """The target's description, with the wavenumber count of a random run (the automatic
+    count of ``irregularity.n_wavenumbers = 0`` resolved, so that the line says which grid
+    its time is for)."""
+    text, overrides = TARGETS[name][0], TARGETS[name][1]
+    import modaltsb
+    from modaltsb.solvers.random_common import irregularity_grid
+    case = modaltsb.load_case(overrides=overrides)
+    if case.analysis.method not in ("pem", "monte_carlo"):
+        return text
+    n = irregularity_grid(case).Omega.size
+    auto = ", automatic" if case.irregularity.n_wavenumbers == 0 else ""
+    return f"{text} ({n} wavenumbers{auto})"
+
+
 def main(only=None, repeat: int = 1, full: bool = False) -> list[dict]:
     """Measure the targets and print one line each; returns the rows."""
     out = subprocess.run([sys.executable, "-c", _DGEMM], capture_output=True, text=True,
                          check=True)
     dgemm = float(out.stdout)
     print(f"dgemm, one thread, n = 2000: {dgemm:.1f} Gflop/s", flush=True)
-    print(f"{'target':56s} {'target':>9s} {'measured':>12s} {'ratio':>6s}  peak MB  notes",
+    print(f"{'target':80s} {'target':>9s} {'measured':>12s} {'ratio':>6s}  peak MB  notes",
           flush=True)
     rows = []
     for name in TARGETS:
@@ -292,7 +307,7 @@ def main(only=None, repeat: int = 1, full: bool = False) -> list[dict]:
         try:
             row = measure(name, full, repeat)
         except RuntimeError as exc:
-            print(f"{TARGETS[name][0]:56s} failed: {exc}", flush=True)
+            print(f"{label(name):80s} failed: {exc}", flush=True)
             continue
         value = row.get("estimate_s", row["wall_s"])
         note = (f"(extrapolated: setup {row['setup_s']:.1f} s + {row['per_step_ms']:.2f} ms "
@@ -302,7 +317,7 @@ def main(only=None, repeat: int = 1, full: bool = False) -> list[dict]:
                 "ms/step)")
         ok = value <= row["target_s"] and (row["target_mb"] is None
                                            or row["peak_rss_mb"] <= row["target_mb"])
-        print(f"{TARGETS[name][0]:56s} {row['target_s']:8.1f}s {value:11.1f}s "
+        print(f"{label(name):80s} {row['target_s']:8.1f}s {value:11.1f}s "
               f"{value / row['target_s']:6.2f}  {row['peak_rss_mb']:7.0f}  "
               f"{'met' if ok else 'NOT met'} {note} "
               f"[{time.perf_counter() - t0:.0f} s]", flush=True)
@@ -310,7 +325,7 @@ def main(only=None, repeat: int = 1, full: bool = False) -> list[dict]:
     if not only or "flops" in only:
         out = subprocess.run([sys.executable, "-c", _FLOPS], capture_output=True, text=True)
         if out.returncode:
-            print(f"{'flop rates of the time loop':56s} failed: "
+            print(f"{'flop rates of the time loop':80s} failed: "
                   f"{out.stderr.strip().splitlines()[-1]}", flush=True)
         else:
             k = json.loads(out.stdout.strip().splitlines()[-1])
@@ -319,7 +334,7 @@ def main(only=None, repeat: int = 1, full: bool = False) -> list[dict]:
                      for n, v in k.items() if "nnz_L" in v]
             v = k["K x"]
             parts.append(f"K x {v['gflops']:.1f} Gflop/s ({100 * v['gflops'] / dgemm:.0f} %)")
-            print(f"{'flop rates of the time loop, 400 columns':56s} " + "; ".join(parts),
+            print(f"{'flop rates of the time loop, 400 columns':80s} " + "; ".join(parts),
                   flush=True)
             rows.append({"name": "flops", **k})
     for name in SCALING:
@@ -329,10 +344,10 @@ def main(only=None, repeat: int = 1, full: bool = False) -> list[dict]:
         try:
             row = scaling(name, repeat)
         except RuntimeError as exc:
-            print(f"{SCALING[name][0]:56s} failed: {exc}", flush=True)
+            print(f"{SCALING[name][0]:80s} failed: {exc}", flush=True)
             continue
         pts = ", ".join(f"{v}: {c:.2f} ms" for v, c in zip(row["values"], row["per_step_ms"]))
-        print(f"{row['label']:56s} slope <= 1.10 {row['slope']:11.2f}  "
+        print(f"{row['label']:80s} slope <= 1.10 {row['slope']:11.2f}  "
               f"{'met' if row['slope'] <= 1.1 else 'NOT met'} ({pts}) "
               f"[{time.perf_counter() - t0:.0f} s]", flush=True)
         rows.append(row)

@@ -167,24 +167,44 @@ def _read_saved(path: Path, text: str, code: str) -> Run | None:
     return Run(ds, float(a["study_wall_time"]), float(a["study_peak_memory"]), said, path)
 
 
-def code_identity() -> str:
-    """The code a saved run is made with: the package version, the git commit of the
-    repository, and a digest of the uncommitted changes to ``modaltsb/`` when there are
-    any; a run made by other code is not read back."""
+def code_identity(root=None) -> str:
+    """The code a saved run is made with: the package version, the git tree of
+    ``modaltsb/`` (not the commit, so that a commit of docs or studies alone keeps the
+    saved runs), and a digest of the uncommitted changes to ``modaltsb/``, untracked files
+    included, when there are any; a run made by other code is not read back.
+
+    Parameters
+    ----------
+    root : path-like, optional
+        The repository (default the one this file is in).
+
+    Returns
+    -------
+    str
+        ``"modaltsb <version>"``, then ``", package tree <hash>"`` inside a git
+        repository and ``" + changes <digest>"`` when ``modaltsb/`` differs from it.
+    """
     import subprocess
 
     ident = f"modaltsb {modaltsb.__version__}"
+    git = ["git", "-C", str(ROOT if root is None else root)]
     try:
-        git = ["git", "-C", str(ROOT)]
-        head = subprocess.run(git + ["rev-parse", "HEAD"], capture_output=True, text=True,
-                              check=True, timeout=20).stdout.strip()
+        tree = subprocess.run(git + ["rev-parse", "HEAD:modaltsb"], capture_output=True,
+                              text=True, check=True, timeout=20).stdout.strip()
         diff = subprocess.run(git + ["diff", "HEAD", "--", "modaltsb"], capture_output=True,
                               check=True, timeout=20).stdout
+        new = subprocess.run(git + ["ls-files", "--others", "--exclude-standard", "-z", "--",
+                                    "modaltsb"], capture_output=True, check=True,
+                             timeout=20).stdout
     except (OSError, subprocess.SubprocessError):
         return ident
-    ident += f", commit {head}"
-    if diff:
-        ident += f" + changes {hashlib.sha256(diff).hexdigest()[:12]}"
+    ident += f", package tree {tree}"
+    digest = hashlib.sha256(diff)
+    top = Path(ROOT if root is None else root)
+    for name in sorted(n for n in new.split(b"\0") if n):
+        digest.update(name + b"\0" + (top / name.decode()).read_bytes())
+    if diff or new:
+        ident += f" + changes {digest.hexdigest()[:12]}"
     return ident
 
 

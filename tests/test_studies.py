@@ -254,3 +254,40 @@ def test_a_saved_run_is_read_back_for_the_same_case_only(tmp_path, monkeypatch):
     assert _study.run(case, saved=tmp_path).read_from is None and len(calls) == 3
     path.write_bytes(b"not a netCDF file")
     assert _study.run(case, saved=tmp_path).read_from is None and len(calls) == 4
+
+
+def test_code_identity_follows_the_package_not_the_commit(tmp_path, tmp_path_factory):
+    """A saved run is keyed on the git tree of modaltsb/: a commit of docs alone keeps the
+    identity; an uncommitted edit, an untracked module and a committed edit of the
+    package each change it."""
+    import subprocess
+
+    import _study
+
+    def git(*args):
+        subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
+
+    (tmp_path / "modaltsb").mkdir()
+    (tmp_path / "modaltsb" / "a.py").write_text("x = 1\n")
+    (tmp_path / "docs.md").write_text("one\n")
+    git("init", "-q")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "one")
+    first = _study.code_identity(tmp_path)
+    assert ", package tree " in first and "changes" not in first
+    (tmp_path / "docs.md").write_text("two\n")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qam", "docs")
+    assert _study.code_identity(tmp_path) == first
+    (tmp_path / "modaltsb" / "a.py").write_text("x = 2\n")
+    edited = _study.code_identity(tmp_path)
+    assert edited.startswith(first + " + changes ")
+    (tmp_path / "modaltsb" / "b.py").write_text("y = 1\n")
+    untracked = _study.code_identity(tmp_path)
+    assert untracked.startswith(first + " + changes ") and untracked != edited
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "code")
+    committed = _study.code_identity(tmp_path)
+    assert "changes" not in committed and committed != first
+    # outside a git repository: the version alone
+    outside = tmp_path_factory.mktemp("not_a_repository")
+    assert _study.code_identity(outside) == f"modaltsb {modaltsb.__version__}"

@@ -83,7 +83,7 @@ class Run:
     read_from: Path | None = None
 
 
-def run(case, cache=None, saved=None) -> Run:
+def run(case, cache=None, saved=None, keep=None) -> Run:
     """Run a case, timed, keeping its warnings (one line each).
 
     With ``saved``, the result is also written to ``saved/<digest>.nc`` (the digest of the
@@ -102,6 +102,11 @@ def run(case, cache=None, saved=None) -> Run:
         Reduced components reused between runs (default :data:`CACHE`).
     saved : path-like, optional
         Folder of saved runs (created).
+    keep : callable, optional
+        ``keep(result) -> Dataset``: the part of the result the study needs (it keeps the
+        global attributes). It is what is saved and what is returned, for a run made now
+        and for one read back alike, so that a study can keep a small summary of each
+        long run where a whole result would be too large to commit.
 
     Returns
     -------
@@ -116,7 +121,7 @@ def run(case, cache=None, saved=None) -> Run:
             key.update(Path(case.irregularity.profile).read_bytes())
         path = Path(saved) / f"{key.hexdigest()[:20]}.nc"
         code = code_identity()
-        got = _read_saved(path, text, code)
+        got = _read_saved(path, text, code, _part(keep))
         if got is not None:
             return got
     with warnings.catch_warnings(record=True) as caught:
@@ -126,15 +131,17 @@ def run(case, cache=None, saved=None) -> Run:
         if not issubclass(w.category, modaltsb.case.CaseWarning):
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     said = [" ".join(str(w.message).split()) for w in caught]
+    result = m.result if keep is None else keep(m.result)
     if path is not None:
         from modaltsb.results import write_netcdf
 
         path.parent.mkdir(parents=True, exist_ok=True)
-        ds = m.result.copy()
+        ds = result.copy()
         ds.attrs.update({"study_wall_time": m.wall_time, "study_peak_memory": m.peak_memory,
-                         "study_warnings": "\n".join(said), "study_code": code})
+                         "study_warnings": "\n".join(said), "study_code": code,
+                         "study_part": _part(keep)})
         write_netcdf(ds, path, overwrite=True)
-    return Run(m.result, m.wall_time, m.peak_memory, said)
+    return Run(result, m.wall_time, m.peak_memory, said)
 
 
 def saved_folder(full: bool, saved=None):
@@ -150,10 +157,15 @@ def read_back(runs) -> str:
                      for label, r in runs if r.read_from is not None) or "none"
 
 
-def _read_saved(path: Path, text: str, code: str) -> Run | None:
+def _part(keep) -> str:
+    """What a saved run holds: ``"whole"``, or the qualified name of ``run``'s ``keep``."""
+    return "whole" if keep is None else f"{keep.__module__}.{keep.__qualname__}"
+
+
+def _read_saved(path: Path, text: str, code: str, part: str = "whole") -> Run | None:
     """The saved run at ``path`` when it holds the case ``text`` made by the code ``code``
-    (with the warnings it recorded), else None (missing, unreadable, another case or
-    code)."""
+    and the part ``part`` of its result (with the warnings it recorded), else None
+    (missing, unreadable, another case, code or part)."""
     if not path.is_file():
         return None
     try:
@@ -161,7 +173,8 @@ def _read_saved(path: Path, text: str, code: str) -> Run | None:
     except (OSError, ValueError, KeyError):
         return None                               # unreadable: run again and overwrite
     a = ds.attrs
-    if a.get("case") != text or a.get("study_code") != code:
+    if (a.get("case") != text or a.get("study_code") != code
+            or a.get("study_part", "whole") != part):
         return None
     said = [w for w in str(a.get("study_warnings", "")).split("\n") if w]
     return Run(ds, float(a["study_wall_time"]), float(a["study_peak_memory"]), said, path)

@@ -23,9 +23,10 @@ Small default: one 10 m span on slab track (2.5 m fasteners), one trailer, deter
 40 ms.  ``--full``: the default case by PEM (about 24 min per run on the project's
 machine today).  A loop of runs, not ``modaltsb.sweep``: a sweep is the outer product of
 single keys' values, while each point here scales a group of keys together (the car
-suspension through new vehicle tables).  With ``--full`` every run is saved in
-``docs/results/runs/`` and read back when the study runs again with the same code, so a
-stopped study resumes where it stopped (``_study.run``).
+suspension through new vehicle tables).  With ``--full`` the summary of every run (its
+``<name>_max``, a few kB: :func:`summary`) is saved in ``docs/results/parameters/runs/``,
+which is committed, and read back when the study runs again with the same package code
+(``_study.run``), so a stopped study resumes where it stopped, in a later session too.
 """
 
 from __future__ import annotations
@@ -50,6 +51,10 @@ GROUPS = {
     "bearing stiffness": ("bridge.bearing_stiffness_z", "bridge.bearing_stiffness_y"),
     "car suspension": ("k_px", "k_py", "k_pz", "k_sx", "k_sy", "k_sz"),
 }
+
+#: The saved summaries of the ``--full`` runs (:func:`summary`; committed, unlike the
+#: whole runs of ``_study.SAVED``).
+SAVED = _study.RESULTS / "parameters" / "runs"
 
 #: Responses drawn in the tornado figure (where present).
 FIGURE_RESPONSES = ("girder_acc_z", "rail_disp_z", "wheel_force_z", "carbody_acc_z")
@@ -95,13 +100,44 @@ def _value(case, dotted: str) -> float:
     return getattr(getattr(case, table), key)
 
 
+def summary(ds: xr.Dataset) -> xr.Dataset:
+    """The part of a result the study needs: ``<name>_max`` of every standard response.
+
+    For a random run that is its ``<name>_max`` (max over time of |mean| + kσ); for a
+    deterministic run, max over time of |y|.  Each keeps the response's units; the global
+    attributes (the case, the method, the history) are kept too.  A full run of the
+    default PEM is about 80 MB; this summary is a few kB, small enough to commit, so the
+    nine half-hour runs of ``--full`` can be made over several sessions.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A result of ``modaltsb.run``.
+
+    Returns
+    -------
+    xarray.Dataset
+    """
+    out = xr.Dataset(attrs=dict(ds.attrs))
+    for r in STANDARD_RESPONSES:
+        if r not in ds:
+            continue
+        name = f"{r}_max"
+        m = ds[name] if name in ds else abs(ds[r]).max("time")
+        out[name] = (m.dims, np.asarray(m.values, float),
+                     {"units": ds[r].attrs.get("units", ""),
+                      "long_name": m.attrs.get("long_name", f"max over time of |{r}|"),
+                      "cell_methods": "time: maximum"})
+    return out
+
+
 def maxima(ds: xr.Dataset) -> dict:
     """The maximum of every standard response of a result (see the module docstring).
 
     Parameters
     ----------
     ds : xarray.Dataset
-        A result of ``modaltsb.run``.
+        A result of ``modaltsb.run``, or its :func:`summary`.
 
     Returns
     -------
@@ -111,10 +147,14 @@ def maxima(ds: xr.Dataset) -> dict:
     """
     out = {}
     for r in STANDARD_RESPONSES:
-        if r not in ds:
+        name = f"{r}_max"
+        if name in ds:
+            v, units = float(ds[name].max()), ds[name].attrs.get("units", "")
+        elif r in ds:
+            v, units = float(abs(ds[r]).max()), ds[r].attrs.get("units", "")
+        else:
             continue
-        v = float(ds[f"{r}_max"].max()) if f"{r}_max" in ds else float(abs(ds[r]).max())
-        if v > ROUNDOFF_FLOOR.get(ds[r].attrs.get("units", ""), 0.0):
+        if v > ROUNDOFF_FLOOR.get(units, 0.0):
             out[r] = v
     return out
 
@@ -149,8 +189,8 @@ def main(full: bool = False, outdir=None, overrides=None, factors=(0.5, 1.5),
     base = _study.load(full, SMALL, _study.PAPER_PEM, overrides)
     out = _study.folder("parameters", outdir)
     cache = _study.CACHE
-    saved = _study.saved_folder(full, saved)
-    ref = _study.run(base, cache, saved)
+    saved = saved if saved is not None or not full else SAVED
+    ref = _study.run(base, cache, saved, keep=summary)
     made = [("baseline", ref)]
     m0 = maxima(ref.result)
     names = list(m0)
@@ -158,7 +198,7 @@ def main(full: bool = False, outdir=None, overrides=None, factors=(0.5, 1.5),
     warns = set(ref.warnings)
     for g, group in enumerate(groups):
         for f, factor in enumerate(factors):
-            r = _study.run(scaled(base, group, factor), cache, saved)
+            r = _study.run(scaled(base, group, factor), cache, saved, keep=summary)
             made.append((f"{group} × {factor:g}", r))
             warns |= set(r.warnings)
             m = maxima(r.result)
@@ -174,12 +214,12 @@ def main(full: bool = False, outdir=None, overrides=None, factors=(0.5, 1.5),
                 "group": ("group", np.array(groups, dtype=object)),
                 "factor": ("factor", np.asarray(factors, float),
                            {"units": "1", "long_name": "scale factor of the group"}),
-                "units": ("response", np.array([ref.result[n].attrs.get("units", "")
+                "units": ("response", np.array([ref.result[f"{n}_max"].attrs["units"]
                                                 for n in names], dtype=object))})
     ds.attrs["read_back"] = _study.read_back(made)
-    ds.attrs["statistic"] = ("largest over the elements of <name>_max (|mean| + 3 sigma)"
-                             if "wheel_force_z_max" in ref.result else
-                             "max over time and elements of |y|")
+    ds.attrs["statistic"] = ("max over time and elements of |y|"
+                             if ref.result.attrs.get("method") == "deterministic" else
+                             "largest over the elements of <name>_max (|mean| + 3 sigma)")
     files = [_study.write_dataset(ds, out / "parameters.nc", base)]
     if _study.plots_module() is not None:
         files.append(_tornado(out, ds, full))

@@ -194,6 +194,30 @@ def test_parameters_resume_from_saved_runs(tmp_path):
                for label in ("baseline", "bearing stiffness × 0.5", "bearing stiffness × 1.5"))
     assert np.array_equal(again.maximum.values, first.maximum.values)
     assert "Saved runs" in (tmp_path / "b" / "README.md").read_text()
+    # each saved file is the summary: the maxima alone, with their units and the case
+    for path in runs.glob("*.nc"):
+        ds = modaltsb.open_result(path)
+        assert ds.data_vars and all(v.endswith("_max") for v in ds.data_vars)
+        assert all(ds[v].attrs["units"] for v in ds.data_vars)
+        assert ds.attrs["study_part"] == "parameters.summary" and "case" in ds.attrs
+        assert path.stat().st_size < 100_000
+
+
+def test_parameters_summary_holds_the_maxima_of_the_whole_result(tmp_path):
+    """The summary's maxima are those of the whole result, and a saved whole run is not
+    taken for a summary (nor a summary for a whole run)."""
+    import _study
+
+    case = modaltsb.load_case(overrides=parameters.SMALL)
+    whole = _study.run(case, saved=tmp_path).result
+    part = parameters.summary(whole)
+    assert parameters.maxima(part) == parameters.maxima(whole)
+    assert all(part[f"{r}_max"].attrs["units"] == whole[r].attrs["units"]
+               for r in parameters.maxima(whole))
+    kept = _study.run(case, saved=tmp_path, keep=parameters.summary)
+    assert kept.read_from is None and set(kept.result.data_vars) == set(part.data_vars)
+    assert _study.run(case, saved=tmp_path, keep=parameters.summary).read_from is not None
+    assert _study.run(case, saved=tmp_path).read_from is None       # the summary is not it
 
 
 def test_scaled_suspension_copies_the_car():

@@ -61,9 +61,10 @@ SMALL_NOTE = ("**Small-default output**: made by `main()` with the study's small
               "answers nothing about the paper's bridge. `--full` runs the real case.")
 
 
-#: The saved full runs of every study (``run(saved=SAVED)``), one netCDF file per case: a
-#: study reads back a run that it or another study made with the same case (the default
-#: PEM of ``frequency_count`` is the PEM of ``pem_vs_monte_carlo``).  Not committed.
+#: The saved whole full runs of the studies (``run(saved=SAVED)``), one netCDF file per
+#: case: a study reads back a run that it or another study made with the same case (the
+#: default PEM of ``frequency_count`` is the PEM of ``pem_vs_monte_carlo``).  Not committed.
+#: (``parameters`` keeps summaries of its runs in a committed folder of its own.)
 SAVED = RESULTS / "runs"
 
 #: Reduced components and structures shared by the studies run in one process (the tests
@@ -87,12 +88,14 @@ def run(case, cache=None, saved=None, keep=None) -> Run:
     """Run a case, timed, keeping its warnings (one line each).
 
     With ``saved``, the result is also written to ``saved/<digest>.nc`` (the digest of the
-    case's TOML text and of its profile file, if any), with its wall time, peak memory,
-    warnings and the code that made it (:func:`code_identity`) as attributes, and a later
-    call with the same case and code reads it back instead of running again (with the
-    warnings it recorded, not said again): a long study that is stopped resumes from the
-    runs it has finished.  A file of another case (a digest collision, an edited file),
-    made by other code, or unreadable is run again and overwritten.
+    case's TOML text and of its profile file, if any; ``<digest>.<part>.nc`` for the part
+    that ``keep`` makes), with its wall time, peak memory, warnings, the code that made it
+    (:func:`code_identity`) and what part of the result it holds as attributes, and a
+    later call with the same case, code and ``keep`` reads it back instead of running
+    again (with the warnings it recorded, not said again): a long study that is stopped
+    resumes from the runs it has finished.  A file of another case (a digest collision, an
+    edited file), made by other code or another ``keep``, or unreadable is run again and
+    overwritten.
 
     Parameters
     ----------
@@ -119,7 +122,9 @@ def run(case, cache=None, saved=None, keep=None) -> Run:
         key = hashlib.sha256(text.encode())
         if case.irregularity.profile:            # the profile's numbers, not only its path
             key.update(Path(case.irregularity.profile).read_bytes())
-        path = Path(saved) / f"{key.hexdigest()[:20]}.nc"
+        # a part has its own file: a summary never overwrites the whole run of its case
+        tag = "" if keep is None else "." + hashlib.sha256(_part(keep).encode()).hexdigest()[:8]
+        path = Path(saved) / f"{key.hexdigest()[:20]}{tag}.nc"
         code = code_identity()
         got = _read_saved(path, text, code, _part(keep))
         if got is not None:
@@ -158,8 +163,19 @@ def read_back(runs) -> str:
 
 
 def _part(keep) -> str:
-    """What a saved run holds: ``"whole"``, or the qualified name of ``run``'s ``keep``."""
-    return "whole" if keep is None else f"{keep.__module__}.{keep.__qualname__}"
+    """What a saved run holds: ``"whole"``, or the name of ``run``'s ``keep`` with a digest
+    of its source (an edited ``keep`` does not read back what the old one saved)."""
+    if keep is None:
+        return "whole"
+    import inspect
+
+    name = getattr(keep, "__qualname__", None) or repr(keep)
+    try:
+        source = inspect.getsource(keep)
+    except (OSError, TypeError):
+        source = repr(keep)
+    module = getattr(keep, "__module__", "") or ""
+    return f"{module}.{name} {hashlib.sha256(source.encode()).hexdigest()[:12]}"
 
 
 def _read_saved(path: Path, text: str, code: str, part: str = "whole") -> Run | None:
@@ -180,45 +196,41 @@ def _read_saved(path: Path, text: str, code: str, part: str = "whole") -> Run | 
     return Run(ds, float(a["study_wall_time"]), float(a["study_peak_memory"]), said, path)
 
 
-def code_identity(root=None) -> str:
-    """The code a saved run is made with: the package version, the git tree of
-    ``modaltsb/`` (not the commit, so that a commit of docs or studies alone keeps the
-    saved runs), and a digest of the uncommitted changes to ``modaltsb/``, untracked files
-    included, when there are any; a run made by other code is not read back.
+def code_identity(package=None) -> str:
+    """The code a saved run is made with: the package version and a digest of the files of
+    the package that runs (``modaltsb/``: its modules and data files; ``__pycache__`` and
+    compiled files left out).  It follows the code itself, not a git commit: a commit of
+    docs or studies alone keeps the saved runs, while any edit of the package, committed or
+    not, and any new or removed file in it, makes them be run again.  No git is needed.
 
     Parameters
     ----------
-    root : path-like, optional
-        The repository (default the one this file is in).
+    package : path-like, optional
+        The package directory (default the ``modaltsb`` that is imported).
 
     Returns
     -------
     str
-        ``"modaltsb <version>"``, then ``", package tree <hash>"`` inside a git
-        repository and ``" + changes <digest>"`` when ``modaltsb/`` differs from it.
+        ``"modaltsb <version>, package <digest>"``.
     """
-    import subprocess
+    import os
 
-    ident = f"modaltsb {modaltsb.__version__}"
-    git = ["git", "-C", str(ROOT if root is None else root)]
-    try:
-        tree = subprocess.run(git + ["rev-parse", "HEAD:modaltsb"], capture_output=True,
-                              text=True, check=True, timeout=20).stdout.strip()
-        diff = subprocess.run(git + ["diff", "HEAD", "--", "modaltsb"], capture_output=True,
-                              check=True, timeout=20).stdout
-        new = subprocess.run(git + ["ls-files", "--others", "--exclude-standard", "-z", "--",
-                                    "modaltsb"], capture_output=True, check=True,
-                             timeout=20).stdout
-    except (OSError, subprocess.SubprocessError):
-        return ident
-    ident += f", package tree {tree}"
-    digest = hashlib.sha256(diff)
-    top = Path(ROOT if root is None else root)
-    for name in sorted(n for n in new.split(b"\0") if n):
-        digest.update(name + b"\0" + (top / name.decode()).read_bytes())
-    if diff or new:
-        ident += f" + changes {digest.hexdigest()[:12]}"
-    return ident
+    top = Path(modaltsb.__file__).parent if package is None else Path(package)
+    digest = hashlib.sha256()
+    files = []
+    for here, dirs, names in os.walk(top):
+        dirs[:] = [d for d in dirs if d != "__pycache__"]
+        files += [Path(here) / n for n in names if not n.endswith((".pyc", ".pyo"))]
+    for path in sorted(files, key=lambda f: f.relative_to(top).as_posix()):
+        try:
+            body = (b"link " + os.fsencode(os.readlink(path)) if path.is_symlink()
+                    else path.read_bytes())
+        except OSError as err:                   # unreadable: its name and the error
+            body = f"unreadable {type(err).__name__}".encode()
+        name = os.fsencode(path.relative_to(top).as_posix())
+        for part in (name, body):                # length-prefixed: no two lists alike
+            digest.update(len(part).to_bytes(8, "little") + part)
+    return f"modaltsb {modaltsb.__version__}, package {digest.hexdigest()[:16]}"
 
 
 def command(script: str, full: bool, overrides=None) -> str:

@@ -20,12 +20,13 @@ the baseline, the widest bar on top.
     python studies/parameters.py --full     default case, PEM (nine runs)
 
 Small default: one 10 m span on slab track (2.5 m fasteners), one trailer, deterministic,
-40 ms.  ``--full``: the default case by PEM (about 24 min per run on the project's
-machine today).  A loop of runs, not ``modaltsb.sweep``: a sweep is the outer product of
-single keys' values, while each point here scales a group of keys together (the car
-suspension through new vehicle tables).  With ``--full`` the summary of every run (its
-``<name>_max``, a few kB: :func:`summary`) is saved in ``docs/results/parameters/runs/``,
-which is committed, and read back when the study runs again with the same package code
+40 ms.  ``--full``: the default case by PEM (about 30 min per run on the project's machine
+today: 29 min 53 s for the baseline, docs/performance.md).  A loop of runs, not
+``modaltsb.sweep``: a sweep is the outer product of single keys' values, while each point
+here scales a group of keys together (the car suspension through new vehicle tables).
+With ``--full`` the summary of every run (its ``<name>_max``, about 42 kB:
+:func:`summary`) is saved in ``docs/results/parameters/runs/``, which is committed, and
+read back when the study runs again with the same package code and summary function
 (``_study.run``), so a stopped study resumes where it stopped, in a later session too.
 """
 
@@ -124,10 +125,12 @@ def summary(ds: xr.Dataset) -> xr.Dataset:
             continue
         name = f"{r}_max"
         m = ds[name] if name in ds else abs(ds[r]).max("time")
-        out[name] = (m.dims, np.asarray(m.values, float),
-                     {"units": ds[r].attrs.get("units", ""),
-                      "long_name": m.attrs.get("long_name", f"max over time of |{r}|"),
-                      "cell_methods": "time: maximum"})
+        attrs = {"units": ds[r].attrs.get("units", ""),
+                 "long_name": m.attrs.get("long_name", f"max over time of |{r}|"),
+                 "cell_methods": "time: maximum"}
+        if "k" in m.attrs:
+            attrs["k"] = m.attrs["k"]
+        out[name] = (m.dims, np.asarray(m.values, float), attrs)
     return out
 
 
@@ -176,8 +179,8 @@ def main(full: bool = False, outdir=None, overrides=None, factors=(0.5, 1.5),
     groups : sequence of str, optional
         Keys of :data:`GROUPS` (default all).
     saved : path-like, optional
-        Folder of saved runs to write and read back (``_study.run``; default
-        ``_study.SAVED`` for ``full``, none for the small default).
+        Folder of saved run summaries to write and read back (``_study.run`` with
+        :func:`summary`; default :data:`SAVED` for ``full``, none for the small default).
 
     Returns
     -------
@@ -217,9 +220,10 @@ def main(full: bool = False, outdir=None, overrides=None, factors=(0.5, 1.5),
                 "units": ("response", np.array([ref.result[f"{n}_max"].attrs["units"]
                                                 for n in names], dtype=object))})
     ds.attrs["read_back"] = _study.read_back(made)
+    k = ref.result.attrs.get("k", 3.0)
     ds.attrs["statistic"] = ("max over time and elements of |y|"
                              if ref.result.attrs.get("method") == "deterministic" else
-                             "largest over the elements of <name>_max (|mean| + 3 sigma)")
+                             f"largest over the elements of <name>_max (|mean| + {k:g} sigma)")
     files = [_study.write_dataset(ds, out / "parameters.nc", base)]
     if _study.plots_module() is not None:
         files.append(_tornado(out, ds, full))

@@ -199,7 +199,7 @@ def test_parameters_resume_from_saved_runs(tmp_path):
         ds = modaltsb.open_result(path)
         assert ds.data_vars and all(v.endswith("_max") for v in ds.data_vars)
         assert all(ds[v].attrs["units"] for v in ds.data_vars)
-        assert ds.attrs["study_part"] == "parameters.summary" and "case" in ds.attrs
+        assert ds.attrs["study_part"].startswith("parameters.summary ") and "case" in ds.attrs
         assert path.stat().st_size < 100_000
 
 
@@ -216,8 +216,39 @@ def test_parameters_summary_holds_the_maxima_of_the_whole_result(tmp_path):
                for r in parameters.maxima(whole))
     kept = _study.run(case, saved=tmp_path, keep=parameters.summary)
     assert kept.read_from is None and set(kept.result.data_vars) == set(part.data_vars)
+    # the summary has a file of its own: the whole run is still there, and both read back
+    assert len(list(tmp_path.glob("*.nc"))) == 2
     assert _study.run(case, saved=tmp_path, keep=parameters.summary).read_from is not None
-    assert _study.run(case, saved=tmp_path).read_from is None       # the summary is not it
+    assert _study.run(case, saved=tmp_path).read_from is not None
+    assert (_study.run(case, saved=tmp_path).read_from
+            != _study.run(case, saved=tmp_path, keep=parameters.summary).read_from)
+
+    # another keep does not read back the summary
+    def other(ds):
+        return parameters.summary(ds)[["wheel_force_z_max"]]
+
+    assert _study.run(case, saved=tmp_path, keep=other).read_from is None
+    assert _study._part(other) != _study._part(parameters.summary)
+
+
+def test_parameters_summary_of_a_random_run(tmp_path):
+    """On a PEM result the summary passes <name>_max through (|mean| + k sigma, with its
+    k), and the study labels its statistic with that k."""
+    import _study
+
+    SMALL_RANDOM = _study.SMALL_RANDOM
+    case = modaltsb.load_case(overrides={**parameters.SMALL, **SMALL_RANDOM,
+                                         "analysis.method": "pem", "output.k": 2.5})
+    whole = _study.run(case).result
+    part = parameters.summary(whole)
+    for r in parameters.maxima(whole):
+        np.testing.assert_array_equal(part[f"{r}_max"].values, whole[f"{r}_max"].values)
+        assert part[f"{r}_max"].attrs["k"] == 2.5
+    assert parameters.maxima(part) == parameters.maxima(whole)
+    ds = parameters.main(outdir=tmp_path, groups=["bearing stiffness"], factors=(1.5,),
+                         overrides={**SMALL_RANDOM, "analysis.method": "pem",
+                                    "output.k": 2.5})
+    assert ds.attrs["statistic"] == "largest over the elements of <name>_max (|mean| + 2.5 sigma)"
 
 
 def test_scaled_suspension_copies_the_car():
@@ -280,38 +311,49 @@ def test_a_saved_run_is_read_back_for_the_same_case_only(tmp_path, monkeypatch):
     assert _study.run(case, saved=tmp_path).read_from is None and len(calls) == 4
 
 
-def test_code_identity_follows_the_package_not_the_commit(tmp_path, tmp_path_factory):
-    """A saved run is keyed on the git tree of modaltsb/: a commit of docs alone keeps the
-    identity; an uncommitted edit, an untracked module and a committed edit of the
-    package each change it."""
-    import subprocess
+def test_code_identity_follows_the_package_files(tmp_path):
+    """A saved run is keyed on the files of the package that runs: an edit, a new module,
+    a removed one and a data file each change the identity; compiled caches and files
+    outside the package do not; odd names, broken links and nested folders do not stop
+    it."""
+    import os
 
     import _study
 
-    def git(*args):
-        subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
-
-    (tmp_path / "modaltsb").mkdir()
-    (tmp_path / "modaltsb" / "a.py").write_text("x = 1\n")
+    pkg = tmp_path / "modaltsb"
+    (pkg / "data").mkdir(parents=True)
+    (pkg / "a.py").write_text("x = 1\n")
+    (pkg / "data" / "case.toml").write_text("n = 1\n")
     (tmp_path / "docs.md").write_text("one\n")
-    git("init", "-q")
-    git("add", ".")
-    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "one")
-    first = _study.code_identity(tmp_path)
-    assert ", package tree " in first and "changes" not in first
-    (tmp_path / "docs.md").write_text("two\n")
-    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qam", "docs")
-    assert _study.code_identity(tmp_path) == first
-    (tmp_path / "modaltsb" / "a.py").write_text("x = 2\n")
-    edited = _study.code_identity(tmp_path)
-    assert edited.startswith(first + " + changes ")
-    (tmp_path / "modaltsb" / "b.py").write_text("y = 1\n")
-    untracked = _study.code_identity(tmp_path)
-    assert untracked.startswith(first + " + changes ") and untracked != edited
-    git("add", ".")
-    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "code")
-    committed = _study.code_identity(tmp_path)
-    assert "changes" not in committed and committed != first
-    # outside a git repository: the version alone
-    outside = tmp_path_factory.mktemp("not_a_repository")
-    assert _study.code_identity(outside) == f"modaltsb {modaltsb.__version__}"
+    first = _study.code_identity(pkg)
+    assert first.startswith(f"modaltsb {modaltsb.__version__}, package ")
+    assert _study.code_identity(pkg) == first                     # deterministic
+    (tmp_path / "docs.md").write_text("two\n")                   # outside the package
+    (pkg / "__pycache__").mkdir()
+    (pkg / "__pycache__" / "a.cpython-311.pyc").write_bytes(b"\0compiled")
+    (pkg / "b.pyc").write_bytes(b"\0compiled")
+    assert _study.code_identity(pkg) == first
+    seen = {first}
+    (pkg / "a.py").write_text("x = 2\n")
+    seen.add(_study.code_identity(pkg))
+    (pkg / "data" / "case.toml").write_text("n = 2\n")
+    seen.add(_study.code_identity(pkg))
+    (pkg / "c.py").write_text("")
+    seen.add(_study.code_identity(pkg))
+    (pkg / "c.py").unlink()
+    (pkg / "d.py").write_text("")                        # same content, another name
+    seen.add(_study.code_identity(pkg))
+    assert len(seen) == 5
+    (pkg / "sub" / "deep").mkdir(parents=True)
+    (pkg / "sub" / "deep" / "e.py").write_text("y = 1\n")
+    os.symlink(tmp_path / "missing", pkg / "broken")
+    odd = os.fsencode(str(pkg)) + b"/caf\xe9.py"                   # not UTF-8
+    try:
+        with open(odd, "wb") as f:
+            f.write(b"z = 1\n")
+    except OSError:                                      # a file system that refuses it
+        pass
+    last = _study.code_identity(pkg)
+    assert last not in seen and _study.code_identity(pkg) == last
+    # the default is the package that is imported
+    assert _study.code_identity() == _study.code_identity(Path(modaltsb.__file__).parent)

@@ -18,6 +18,8 @@ the baseline, the widest bar on top.
 
     python studies/parameters.py            small default (seconds)
     python studies/parameters.py --full     default case, PEM (nine runs)
+    python studies/parameters.py --full --group "fastener stiffness"   the baseline and
+                                            one group's two runs (``--group`` repeatable)
 
 Small default: one 10 m span on slab track (2.5 m fasteners), one trailer, deterministic,
 40 ms.  ``--full``: the default case by PEM (about 30 min per run on the project's machine
@@ -227,7 +229,9 @@ def main(full: bool = False, outdir=None, overrides=None, factors=(0.5, 1.5),
     files = [_study.write_dataset(ds, out / "parameters.nc", base)]
     if _study.plots_module() is not None:
         files.append(_tornado(out, ds, full))
-    files.append(_readme(out, ds, full, sorted(warns)))
+    cmd = _study.command("parameters", full, overrides) + "".join(
+        f' --group "{g}"' for g in groups if groups != list(GROUPS))
+    files.append(_readme(out, ds, full, sorted(warns), cmd))
     _study.done(out, files)
     return ds
 
@@ -260,15 +264,18 @@ def _tornado(out, ds, full):
     return _study.save(fig, out / "tornado.png", full)
 
 
-def _readme(out, ds, full, warns):
+def _readme(out, ds, full, warns, cmd):
     heads = ["response", "baseline"] + [f"{g}: × {f:g}" for g in ds.group.values
                                         for f in ds.factor.values]
     rows = [[f"{r} [{ds.units.sel(response=r).item()}]", float(ds.baseline.sel(response=r))]
             + [f"{100 * float(ds.change.sel(response=r, group=g, factor=f)):+.3g} %"
                for g in ds.group.values for f in ds.factor.values]
             for r in ds.response.values]
+    missing = [g for g in GROUPS if g not in ds.group.values]
+    subset = (f"Only the groups in the table were run; not run: {', '.join(missing)}.\n\n"
+              if missing else "")
     sections = [
-        ("Change of the maxima", f"Statistic: {ds.attrs['statistic']}.\n\n"
+        ("Change of the maxima", subset + f"Statistic: {ds.attrs['statistic']}.\n\n"
          + _study.md_table(heads, rows)),
         ("Figure", "![tornado](tornado.png)"),
         ("Warnings", "\n".join(f"- {w}" for w in warns) or "None.")]
@@ -277,9 +284,12 @@ def _readme(out, ds, full, warns):
                          f"one they were made with): {ds.attrs['read_back']}."))
     return _study.write_readme(
         out, "Parameter sensitivity", __doc__.split("\n\n")[0].replace("\n", " "), full,
-        sections, "python studies/parameters.py" + (" --full" if full else ""))
+        sections, cmd)
 
 
 if __name__ == "__main__":
-    args = _study.parser(__doc__).parse_args()
-    main(full=args.full, outdir=args.outdir, overrides=args.overrides)
+    cli = _study.parser(__doc__)
+    cli.add_argument("--group", dest="groups", action="append", choices=list(GROUPS),
+                     help="a parameter group to scale (repeatable; default all four)")
+    args = cli.parse_args()
+    main(full=args.full, outdir=args.outdir, overrides=args.overrides, groups=args.groups)

@@ -193,7 +193,11 @@ def test_parameters_resume_from_saved_runs(tmp_path):
     assert all(f"{label}:" in again.attrs["read_back"]
                for label in ("baseline", "bearing stiffness × 0.5", "bearing stiffness × 1.5"))
     assert np.array_equal(again.maximum.values, first.maximum.values)
-    assert "Saved runs" in (tmp_path / "b" / "README.md").read_text()
+    readme = (tmp_path / "b" / "README.md").read_text()
+    assert "Saved runs" in readme
+    # a subset of the groups says so, and its command names the group
+    assert "not run: fastener stiffness, CA mortar stiffness, car suspension." in readme
+    assert 'python studies/parameters.py --group "bearing stiffness"' in readme
     # each saved file is the summary: the maxima alone, with their units and the case
     for path in runs.glob("*.nc"):
         ds = modaltsb.open_result(path)

@@ -169,13 +169,13 @@ def _part(keep) -> str:
         return "whole"
     import inspect
 
+    # not the module's name: it is "__main__" when the study runs as a script
     name = getattr(keep, "__qualname__", None) or repr(keep)
     try:
         source = inspect.getsource(keep)
     except (OSError, TypeError):
         source = repr(keep)
-    module = getattr(keep, "__module__", "") or ""
-    return f"{module}.{name} {hashlib.sha256(source.encode()).hexdigest()[:12]}"
+    return f"{name} {hashlib.sha256(source.encode()).hexdigest()[:12]}"
 
 
 def _read_saved(path: Path, text: str, code: str, part: str = "whole") -> Run | None:

@@ -203,7 +203,7 @@ def test_parameters_resume_from_saved_runs(tmp_path):
         ds = modaltsb.open_result(path)
         assert ds.data_vars and all(v.endswith("_max") for v in ds.data_vars)
         assert all(ds[v].attrs["units"] for v in ds.data_vars)
-        assert ds.attrs["study_part"].startswith("parameters.summary ") and "case" in ds.attrs
+        assert ds.attrs["study_part"].startswith("summary ") and "case" in ds.attrs
         assert path.stat().st_size < 100_000
 
 
@@ -233,6 +233,16 @@ def test_parameters_summary_holds_the_maxima_of_the_whole_result(tmp_path):
 
     assert _study.run(case, saved=tmp_path, keep=other).read_from is None
     assert _study._part(other) != _study._part(parameters.summary)
+    # the same summary loaded under another module name (as a script it is __main__,
+    # whose guarded command line cannot run here):
+    # the same part, so what the command line saved the tests read back, and the reverse
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("a_script", STUDIES / "parameters.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    assert script.summary.__module__ == "a_script"
+    assert _study._part(script.summary) == _study._part(parameters.summary)
 
 
 def test_parameters_summary_of_a_random_run(tmp_path):

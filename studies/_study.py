@@ -117,16 +117,17 @@ def run(case, cache=None, saved=None, keep=None) -> Run:
         ``wall_time`` and ``peak_memory`` of a saved run are those it was made with.
     """
     path = code = None
+    part = _part(keep)
     if saved is not None:
         text = case_to_toml(case)
         key = hashlib.sha256(text.encode())
         if case.irregularity.profile:            # the profile's numbers, not only its path
             key.update(Path(case.irregularity.profile).read_bytes())
         # a part has its own file: a summary never overwrites the whole run of its case
-        tag = "" if keep is None else "." + hashlib.sha256(_part(keep).encode()).hexdigest()[:8]
+        tag = "" if keep is None else "." + hashlib.sha256(part.encode()).hexdigest()[:8]
         path = Path(saved) / f"{key.hexdigest()[:20]}{tag}.nc"
         code = code_identity()
-        got = _read_saved(path, text, code, _part(keep))
+        got = _read_saved(path, text, code, part)
         if got is not None:
             return got
     with warnings.catch_warnings(record=True) as caught:
@@ -144,15 +145,15 @@ def run(case, cache=None, saved=None, keep=None) -> Run:
         ds = result.copy()
         ds.attrs.update({"study_wall_time": m.wall_time, "study_peak_memory": m.peak_memory,
                          "study_warnings": "\n".join(said), "study_code": code,
-                         "study_part": _part(keep)})
+                         "study_part": part})
         write_netcdf(ds, path, overwrite=True)
     return Run(result, m.wall_time, m.peak_memory, said)
 
 
-def saved_folder(full: bool, saved=None):
-    """The folder of saved runs a study uses: ``saved``, else :data:`SAVED` for a full
-    run and none for a small default."""
-    return saved if saved is not None or not full else SAVED
+def saved_folder(full: bool, saved=None, default=None):
+    """The folder of saved runs a study uses: ``saved``, else ``default`` (:data:`SAVED`
+    when not given) for a full run and none for a small default."""
+    return saved if saved is not None or not full else (SAVED if default is None else default)
 
 
 def read_back(runs) -> str:

@@ -150,17 +150,13 @@ def maxima(ds: xr.Dataset) -> dict:
         Response → maximum [unit of the response]; responses below the round-off floor
         (zero by symmetry) left out.
     """
+    part = summary(ds) if any(r in ds for r in STANDARD_RESPONSES) else ds
     out = {}
     for r in STANDARD_RESPONSES:
-        name = f"{r}_max"
-        if name in ds:
-            v, units = float(ds[name].max()), ds[name].attrs.get("units", "")
-        elif r in ds:
-            v, units = float(abs(ds[r]).max()), ds[r].attrs.get("units", "")
-        else:
-            continue
-        if v > ROUNDOFF_FLOOR.get(units, 0.0):
-            out[r] = v
+        if f"{r}_max" in part:
+            v = float(part[f"{r}_max"].max())
+            if v > ROUNDOFF_FLOOR.get(part[f"{r}_max"].attrs.get("units", ""), 0.0):
+                out[r] = v
     return out
 
 
@@ -194,7 +190,7 @@ def main(full: bool = False, outdir=None, overrides=None, factors=(0.5, 1.5),
     base = _study.load(full, SMALL, _study.PAPER_PEM, overrides)
     out = _study.folder("parameters", outdir)
     cache = _study.CACHE
-    saved = saved if saved is not None or not full else SAVED
+    saved = _study.saved_folder(full, saved, SAVED)
     ref = _study.run(base, cache, saved, keep=summary)
     made = [("baseline", ref)]
     m0 = maxima(ref.result)

@@ -309,7 +309,12 @@ class Analysis:
                           "end is integrated, the rest held at rest (coordinates behind "
                           "leave once at rest to 1e-6; Newmark; 0: off, the whole "
                           "structure)", "m", ge=20, le=10000, zero=True)
-    run_in: float = key("the leading axle starts at x = -run_in", "m", ge=0, le=5000)
+    run_in: float = key("the leading axle is at x = -run_in at t = 0, where the record "
+                        "starts", "m", ge=0, le=5000)
+    settle_time: float = key("the train runs this long before t = 0, unrecorded, from the "
+                             "static equilibrium, so that the record starts on the moving "
+                             "one (0: the record starts at the static equilibrium)", "s",
+                             ge=0, le=10)
     run_out: float = key("the run ends when the last axle is run_out past the last bearing "
                          "line", "m", ge=0, le=5000)
     duration: float = key("duration of the run (0: until the run-out is reached)", "s", ge=0,

@@ -165,6 +165,8 @@ class Estimate:
         Remarks (what is not counted).
     window : float
         Time-averaged share of the structure in the active window (1: none).
+    n_settle : int
+        Steps integrated before t = 0 and not recorded (``analysis.settle_time``).
     """
 
     method: str
@@ -189,6 +191,7 @@ class Estimate:
     memory_parts: dict = field(default_factory=dict)
     notes: tuple = ()
     window: float = 1.0
+    n_settle: int = 0
 
     def lines(self, available: float | None = None) -> list[str]:
         """The estimate as the lines ``modaltsb describe`` prints.
@@ -225,8 +228,11 @@ class Estimate:
                        "and the cut-off; counted in the run)")
         out.append(f"train          {self.n_vehicles} vehicles, {self.n_wheelsets} wheelsets, "
                    f"{self.n_vehicle_dofs} vehicle DOFs, {self.n_inputs} wheel-rail inputs")
+        settle = (f"; {self.n_settle:,} more before t = 0, unrecorded: analysis.settle_time"
+                  if self.n_settle else "")
         out.append(f"time steps     {self.n_steps:,} of {self.dt:.4g} s "
-                   f"({self.duration:.4g} s simulated, {self.n_steps + 1:,} output times)")
+                   f"({self.duration:.4g} s simulated, {self.n_steps + 1:,} output times"
+                   f"{settle})")
         out.append(f"columns        {self.n_columns:,} ({self.columns_text}); "
                    f"{self.n_blocks} block(s) on {self.workers} worker(s)")
         parts = ", ".join(f"{k} {format_seconds(v)}" for k, v in self.time_parts.items()
@@ -710,8 +716,12 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
         base_step = (_c("step_base") + per_dof * (n_modes if modal else n_dofs * (
                          1.0 if case.irregularity.profile else window))
                      + _c("step_per_input") * n_r)
+    # the steps before t = 0 (analysis.settle_time): every block with the train's weight
+    # (the deterministic run, every Monte Carlo block, PEM's first block) integrates them
+    from modaltsb.solvers.deterministic import settle_steps
+    n_settle = 0 if moving_loads else settle_steps(a.settle_time, dt)
     if method == "deterministic":
-        tp["time steps"] = n_steps * base_step
+        tp["time steps"] = (n_steps + n_settle) * base_step
     else:
         if modal:
             per_col = (_c("column_modal") * (n_modes / _c("ref_modes"))
@@ -731,6 +741,9 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
             per_col = (halves * per_col + _c("mc_harmonic") * n_r
                        * n_k * len(case.irregularity.components))
         tp["time steps"] = n_steps * (n_blocks * runs * base_step + n_col * per_col) / speedup
+        settled = n_blocks if method == "monte_carlo" else 1
+        tp["time steps"] += n_settle * settled * (runs * base_step + n_col / n_blocks
+                                                   * per_col) / min(speedup, settled)
         if method == "pem":
             # the elements shared out among the workers (random_common.expected_maxima)
             tp["expected maxima"] = (_c("peak_point")
@@ -770,4 +783,4 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
                          f"{format_bytes(run_peak)}")
     return Estimate(method, comps, n_dofs, n_coord, n_modes, n_vehicles, n_wheelsets, n_q,
                     n_r, dt, n_steps, duration, n_col, col_text, n_blocks, workers, time_s,
-                    tp, memory, mp, tuple(notes), window)
+                    tp, memory, mp, tuple(notes), window, n_settle)

@@ -44,7 +44,8 @@ __all__ = ["OutputPathError", "global_attrs", "case_title", "reduction_summary",
 
 #: Units of the time coordinates in the file (CF §4.4: "<unit> since <epoch>").
 TIME_UNITS_ON_DISK = "seconds since 1970-01-01 00:00:00"
-_TIME_COMMENT = ("elapsed time since the start of the run [s]; the epoch of the units is "
+_TIME_COMMENT = ("elapsed time since the start of the record (t = 0: the leading axle at x = "
+                 "-analysis.run_in) [s]; the epoch of the units is "
                  "nominal (CF needs a reference time): modaltsb.open_result(path) or "
                  "xarray.open_dataset(path, decode_times=False) give seconds")
 _TIME_COORDS = ("time", "psd_time")

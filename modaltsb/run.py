@@ -280,8 +280,9 @@ def track_extent(case: Case) -> tuple[float, float]:
 
 
 def _check_wheels(case: Case, x0: np.ndarray, v: float, n_steps: int, dt: float) -> None:
+    from modaltsb.solvers.deterministic import settle_steps
     lo, hi = track_extent(case)
-    for t in (0.0, n_steps * dt):
+    for t in (-settle_steps(case.analysis.settle_time, dt) * dt, n_steps * dt):
         x = x0 + v * t
         bad = np.flatnonzero((x < lo - 1e-9) | (x > hi + 1e-9))
         if bad.size:
@@ -289,7 +290,7 @@ def _check_wheels(case: Case, x0: np.ndarray, v: float, n_steps: int, dt: float)
             raise ModelError(f"at t = {t:.4f} s the wheel of rail input {i} is at x = "
                              f"{x[i]:.3f} m, off the modelled track [{lo:.3f}, {hi:.3f}] m: "
                              "lengthen approach.length_before/after or shorten "
-                             "analysis.run_in/run_out/duration")
+                             "analysis.run_in/settle_time/run_out/duration")
 
 
 def response_names(case: Case) -> set[str]:

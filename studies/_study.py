@@ -36,7 +36,7 @@ RESULTS = ROOT / "docs" / "results"
 #: (the ``ONE_SPAN`` case of the tests, on the unreduced FE model).
 SMALL = {
     "bridge.n_spans": 1, "bridge.span_length": 10.0, "bridge.girder_elements": 4,
-    "approach.length_before": 30.0, "approach.length_after": 10.0,
+    "approach.length_before": 40.0, "approach.length_after": 10.0,
     "approach.segment_length": 10.0, "track.fastener_spacing": 1.25,
     "train.cars": ["trailer"], "analysis.run_in": 1.0, "analysis.speed_kmh": 200.0,
     "analysis.dt": 1e-3, "analysis.workers": 1,

@@ -262,7 +262,7 @@ def test_sprung_mass_on_beam_matches_independent_modal_solution(m_u):
 
 SHORT_SLAB = {
     "bridge.n_spans": 1, "bridge.span_length": 10.0, "bridge.girder_elements": 4,
-    "approach.length_before": 30.0, "approach.length_after": 10.0,
+    "approach.length_before": 40.0, "approach.length_after": 10.0,
     "approach.segment_length": 10.0, "track.fastener_spacing": 1.25,
     "train.cars": ["trailer"], "analysis.run_in": 1.0,
     "reduction.method": "craig_bampton",      # reduced against unreduced below

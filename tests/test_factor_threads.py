@@ -300,10 +300,14 @@ def test_the_fused_stepper_writes_the_separate_passes_file_bit_for_bit(monkeypat
     monkeypatch.setattr(triangular, "_backward_correct",
                         lambda *a: calls.append(1) or fused_kernel(*a))
     fused = run_pem(case)
-    assert len(calls) == 2 * 50                  # both halves' blocks took the fused step
+    # both halves' blocks took the fused step: 50 steps each, and the settle before t = 0
+    # in the block with the mean only (the other one's columns are at rest until then)
+    settle = round(case.analysis.settle_time / case.analysis.dt)
+    assert settle > 0
+    assert len(calls) == 2 * 50 + settle
     monkeypatch.setattr(factor.Factor, "begin", lambda self, k, dtype=None: None)
     separate = run_pem(case)
-    assert len(calls) == 2 * 50
+    assert len(calls) == 2 * 50 + settle
     assert set(fused.data_vars) == set(separate.data_vars)
     for name in fused.data_vars:
         assert np.array_equal(fused[name].values, separate[name].values,
@@ -313,8 +317,8 @@ def test_the_fused_stepper_writes_the_separate_passes_file_bit_for_bit(monkeypat
 def test_a_fused_step_whose_solution_turns_non_finite_stops_with_step_and_time(
         monkeypatch):
     """The fused step checks the structural acceleration by the sum its solution's write
-    leaves: a NaN put into that solution only (not into the vehicle's) at the 5th step of
-    a many-column PEM run stops it with the step and the time."""
+    leaves: a NaN put into that solution only (not into the vehicle's) at the 5th step
+    after t = 0 of a many-column PEM run stops it with the step and the time."""
     from modaltsb.case import load_case
     from modaltsb.solvers import triangular
     from modaltsb.solvers.pem import run_pem
@@ -322,10 +326,12 @@ def test_a_fused_step_whose_solution_turns_non_finite_stops_with_step_and_time(
     from cases import ONE_SPAN
     calls = []
     original = triangular._backward_correct
+    # the steps before t = 0 (analysis.settle_time) take the fused step too
+    settle = round(load_case().analysis.settle_time / ONE_SPAN["analysis.dt"])
 
     def poisoned(Up, Ui, Ux, dinv, q_out, w, *rest):
         calls.append(1)
-        if len(calls) == 5:
+        if len(calls) == settle + 5:
             w[0, w.shape[1] // 2, 1] = np.nan
         return original(Up, Ui, Ux, dinv, q_out, w, *rest)
 
@@ -338,7 +344,7 @@ def test_a_fused_step_whose_solution_turns_non_finite_stops_with_step_and_time(
                                 "analysis.duration": 0.05})
     with pytest.raises(SolverError, match=r"non-finite state at step 5, t = 0\.00500 s"):
         run_pem(case)
-    assert len(calls) == 5                  # the fused step ran, and stopped at once
+    assert len(calls) == settle + 5         # the fused step ran, and stopped at once
 
 
 def test_newmark_updates_in_one_pass_equal_the_axpy_form():

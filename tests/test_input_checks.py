@@ -55,7 +55,7 @@ def no_solver(monkeypatch):
 #: A small valid case (one 10 m span, short approaches, one trailer), as TOML tables.
 BASE = {
     "bridge": {"n_spans": 1, "span_length": 10.0, "girder_elements": 4},
-    "approach": {"length_before": 30.0, "length_after": 10.0, "segment_length": 10.0},
+    "approach": {"length_before": 50.0, "length_after": 10.0, "segment_length": 10.0},
     "track": {"fastener_spacing": 1.25},
     "train": {"cars": ["trailer"]},
     "analysis": {"run_in": 1.0, "speed_kmh": 200.0, "dt": 1e-3, "duration": 0.05},
@@ -361,7 +361,8 @@ def test_checks_run_before_the_model_is_built(no_solver):
             "output.psd: 'pier_disp_y' is not a response of this run")
     refusal(ModelError, lambda: run(load_case(overrides={**OVERRIDES,
                                                          "approach.length_before": 10.0})),
-            "at t = 0.0000 s the wheel of rail input", "off the modelled track [-10.000,")
+            "at t = -0.2000 s the wheel of rail input", "off the modelled track [-10.000,",
+            "analysis.run_in/settle_time")
     refusal(CaseError, lambda: run(load_case(overrides={
         "track.kind": "rigid", "train.cars": ["trailer"]})),
         "analysis.duration = 0: a run on rigid track")
@@ -371,7 +372,7 @@ def test_checks_run_before_the_model_is_built(no_solver):
 
 
 SMALL = {"bridge.n_spans": 2, "bridge.span_length": 10.0, "bridge.girder_elements": 2,
-         "bridge.pier_elements": 1, "approach.length_before": 27.0,
+         "bridge.pier_elements": 1, "approach.length_before": 37.0,
          "approach.length_after": 7.0, "approach.segment_length": 10.0,
          "track.fastener_spacing": 2.5, "train.cars": ["trailer"], "analysis.run_in": 1.0,
          "analysis.duration": 1e-3, "analysis.dt": 1e-3}

@@ -133,7 +133,7 @@ def test_needs_two_samples():
 
 SHORT = {
     "bridge.n_spans": 1, "bridge.span_length": 10.0, "bridge.girder_elements": 4,
-    "bridge.pier_elements": 2, "approach.length_before": 25.0, "approach.length_after": 25.0,
+    "bridge.pier_elements": 2, "approach.length_before": 40.0, "approach.length_after": 25.0,
     "approach.segment_length": 5.0, "track.fastener_spacing": 1.25,
     "reduction.enrichment": "none", "train.cars": ["trailer"], "analysis.run_in": 1.0,
     "analysis.run_out": 1.0, "analysis.dt": 1e-3, "analysis.speed_kmh": 300.0,

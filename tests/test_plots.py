@@ -26,7 +26,7 @@ from modaltsb.run import run
 from conftest import SMALL
 
 #: Two 10 m spans on one pier, one trailer at 300 km/h, a short band on a coarse grid.
-CASE = {**SMALL, "reduction.enrichment": "none", "approach.length_before": 25.0,
+CASE = {**SMALL, "reduction.enrichment": "none", "approach.length_before": 40.0,
         "approach.length_after": 25.0, "train.cars": ["trailer"], "analysis.run_in": 1.0,
         "analysis.run_out": 1.0, "analysis.dt": 2e-3, "analysis.speed_kmh": 300.0}
 RANDOM = {"analysis.workers": 1, "irregularity.wavelength_min": 3.0,

@@ -29,10 +29,31 @@ def test_run_above_critical_speed_is_refused():
 
 def test_wheels_must_stay_on_the_modelled_track():
     case = load_case(overrides={**SHORT, "approach.length_before": 5.0,
-                                "approach.segment_length": 5.0})
+                                "approach.segment_length": 5.0, "analysis.settle_time": 0.0})
     with pytest.raises(ModelError, match=r"at t = 0\.0000 s the wheel of rail input \d+ is at "
                                          r"x = -\d+\.\d+ m, off the modelled track"):
         setup(case)
+
+
+def test_the_settle_before_t0_must_stay_on_the_modelled_track():
+    """The trailer's last axle stands at x = -29.875 m at t = 0 on SHORT's 32.5 m approach;
+    the default settle (0.2 s at 300 km/h) puts its wheels 16.7 m further back, off the
+    track: refused with the time, the wheel's place and the key, before any work (run's
+    own check and setup's agree); 0.03 s (2.5 m back) fits."""
+    from modaltsb.run import check_case
+    case = load_case(overrides=SHORT)
+    settle = case.analysis.settle_time
+    assert settle == 0.2
+    for check in (check_case, setup):
+        with pytest.raises(ModelError, match=rf"at t = -{settle:.4f} s the wheel of rail "
+                                             r"input \d+ is at x = (-\d+\.\d+) m, off the "
+                                             r"modelled track \[-32\.500, "
+                                             r".*analysis.run_in/settle_time") as info:
+            check(case)
+        x = float(str(info.value).split("is at x = ")[1].split(" m")[0])
+        assert -29.875 - 300 / 3.6 * settle - 1e-3 <= x < -32.5
+    rs = setup(load_case(overrides={**SHORT, "analysis.settle_time": 0.03}))
+    assert rs.n_settle == 60 and rs.dt == 5e-4
 
 
 def test_rigid_track_needs_a_duration():

@@ -92,10 +92,13 @@ def _errors(ds, ref) -> dict:
 
 def test_the_windowed_deterministic_run_equals_the_whole_structure(monkeypatch):
     """The train's weight, one span between long approaches: every standard response with
-    the window equals the run on the whole structure to 1e-5 of its max (measured: at
-    most 4.9e-6, offload_factor), while the window held a part of the structure only.
-    The error falls with the reach: 20 m gives a hundred times more (4.7e-4 measured),
-    the decay of the track's response ahead of and behind the train."""
+    the window equals the run on the whole structure to 2e-5 of its max (measured: at
+    most 1.05e-5, wheel_force_y at t = 2 ms: the start's lateral ringing spreads along the
+    rails while the window forms during the settle before t = 0; 4.9e-6 without the
+    settle), while the window held a part of the structure only.
+    The error falls with the reach, the decay of the track's response ahead of and behind
+    the train: 20 m gives 5.6 times more (5.85e-5 measured, offload_factor), 60 m fifty
+    times less (2.04e-7, wheel_force_y)."""
     seen = _ranges(monkeypatch)
     whole = det.run_deterministic(load_case(overrides=CASE))
     assert not seen                                     # the reference: no window
@@ -103,18 +106,22 @@ def test_the_windowed_deterministic_run_equals_the_whole_structure(monkeypatch):
                                                              "analysis.window_m": REACH})),
                   whole)
     assert len(seen) >= 2 and all(hi - lo < n for lo, hi, n in seen)
-    assert 0 < max(err.values()) <= 1e-5, err
+    assert 0 < max(err.values()) <= 2e-5, err
     short = _errors(det.run_deterministic(load_case(overrides={**CASE,
                                                                "analysis.window_m": 20.0})),
                     whole)
-    assert max(short.values()) >= 10 * max(err.values()), (short, err)
+    assert max(short.values()) >= 3 * max(err.values()), (short, err)
+    longer = _errors(det.run_deterministic(load_case(overrides={**CASE,
+                                                                "analysis.window_m": 60.0})),
+                     whole)
+    assert max(longer.values()) <= max(err.values()) / 10, (longer, err)
 
 
 def test_the_track_behind_the_train_leaves_once_at_rest(monkeypatch):
     """With a rest tolerance of 1e-4 the approach behind this trailer leaves the window
     while the run goes on (with the default 1e-6 it still rings above it when the run
-    ends): the back edge moves on, and the responses stay within 1e-5 of the whole
-    structure's (measured: at most 4.9e-6)."""
+    ends): the back edge moves on, and the responses stay within 2e-5 of the whole
+    structure's (measured: at most 1.05e-5, as in the test above)."""
     monkeypatch.setattr(det, "WindowSpec", partial(window.WindowSpec, tol=1e-4))
     seen = _ranges(monkeypatch)
     whole = det.run_deterministic(load_case(overrides=CASE))
@@ -123,22 +130,22 @@ def test_the_track_behind_the_train_leaves_once_at_rest(monkeypatch):
                                                              "analysis.window_m": REACH})),
                   whole)
     assert seen[-1][0] > seen[0][0]
-    assert 0 < max(err.values()) <= 1e-5, err
+    assert 0 < max(err.values()) <= 2e-5, err
 
 
 def test_the_windowed_pem_equals_the_whole_structure(monkeypatch):
     """PEM, four components, the default reach: σ², its rate and the mean of every
     standard response with the window equal the whole structure's, each to its bound of
-    its max (measured: σ² 8.9e-6, girder_acc_y; σ̇² 8.3e-5, girder_acc_y; mean 4.9e-6,
-    wheel_force_y).  The lateral girder and car-body means are 0 by symmetry (round-off
-    in both runs) and are left out."""
+    its max (measured: σ² 8.9e-6, girder_acc_y; σ̇² 8.3e-5, girder_acc_y; mean 1.05e-5,
+    wheel_force_y, as in the deterministic test).  The lateral girder and car-body means
+    are 0 by symmetry (round-off in both runs) and are left out."""
     seen = _ranges(monkeypatch)
     whole = pseudo_moments(random_setup(load_case(overrides=PEM)))
     assert not seen
     windowed = pseudo_moments(random_setup(load_case(overrides={**PEM,
                                                                 "analysis.window_m": REACH})))
     assert seen and all(hi - lo < n for lo, hi, n in seen)
-    _assert_near(windowed, whole, (("var", 2e-5), ("var_dot", 2e-4), ("mean", 1e-5)))
+    _assert_near(windowed, whole, (("var", 2e-5), ("var_dot", 2e-4), ("mean", 2e-5)))
     assert any(np.abs(windowed.var[n] - v).max() > 0 for n, v in whole.var.items())
 
 
@@ -146,9 +153,9 @@ def test_the_windowed_monte_carlo_equals_the_whole_structure(monkeypatch):
     """Monte Carlo, four components, 8 samples split onto the halves, the default reach:
     Σ f, Σ f², each sample's max |y| and the mean of every standard response with the
     window equal the whole structure's, each to its bound of its max (measured: Σ f²
-    3.6e-5, Σ f 2.4e-5 and max |y| 2.4e-5, all girder_acc_y; mean 4.9e-6,
-    wheel_force_y).  The lateral girder and car-body means are 0 by symmetry and are left
-    out."""
+    3.6e-5, Σ f 2.4e-5 and max |y| 2.4e-5, all girder_acc_y; mean 1.05e-5,
+    wheel_force_y, as in the deterministic test).  The lateral girder and car-body means
+    are 0 by symmetry and are left out."""
     from modaltsb.solvers.montecarlo import sample_moments
 
     mc = {**PEM, "analysis.method": "monte_carlo", "analysis.n_samples": 8}
@@ -159,7 +166,7 @@ def test_the_windowed_monte_carlo_equals_the_whole_structure(monkeypatch):
                                                                 "analysis.window_m": REACH})), 8)
     assert seen and all(hi - lo < n for lo, hi, n in seen)
     _assert_near(windowed, whole, (("s1", 1e-4), ("s2", 1e-4), ("sample_max", 1e-4),
-                                   ("mean", 1e-5)))
+                                   ("mean", 2e-5)))
     assert any(np.abs(windowed.s2[n] - v).max() > 0 for n, v in whole.s2.items())
 
 

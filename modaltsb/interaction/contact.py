@@ -275,6 +275,10 @@ class ContactRows:
         return ContactRows(self.keys, self.coef, self.x, np.where(live, c, 0), self.vals, n)
 
 
+#: Distance from a node within which a wheel reads the node itself [m].
+_NODE_TOL = 1e-9
+
+
 class ContactReader:
     """Reads the contact rows of a fixed set of inputs at any positions.
 
@@ -414,7 +418,7 @@ class ContactReader:
             raise ModelError(f"at t = {t:.4f} s the wheel of rail input {i} is at x = "
                              f"{x[i]:.3f} m, off the modelled track [{lo:.3f}, {hi:.3f}] m: "
                              "lengthen approach.length_before/after or shorten "
-                             "analysis.run_in/run_out/duration")
+                             "analysis.run_in/settle_time/run_out/duration")
 
     def _locate(self, x: np.ndarray):
         """Element (row of its member's table, -1: rigid ground), xi and length of each
@@ -425,11 +429,16 @@ class ContactReader:
         for j, tab in enumerate(self._tables):
             sel = np.flatnonzero(self._member_id == j)
             xs = x[..., sel]
-            e = np.clip(np.searchsorted(tab["x0"], xs, side="right") - 1, 0, len(tab["x0"]) - 1)
+            # a wheel within _NODE_TOL of a node reads the element that starts there, so
+            # that the rounding of x = x0 + v t does not pick the side (B″ jumps at nodes)
+            n_e = len(tab["x0"])
+            e = np.clip(np.searchsorted(tab["x0"], xs + _NODE_TOL, side="right") - 1, 0,
+                        n_e - 1)
             inside = (xs >= tab["x0"][0] - 1e-9) & (xs <= tab["x_end"] + 1e-9)
             Le = tab["L"][e]
             elem[..., sel] = np.where(inside, e, -1)
-            xi[..., sel] = np.clip((xs - tab["x0"][e]) / Le, 0.0, 1.0)
+            s_e = np.clip((xs - tab["x0"][e]) / Le, 0.0, 1.0)
+            xi[..., sel] = np.where(np.abs(xs - tab["x0"][e]) < _NODE_TOL, 0.0, s_e)
             L[..., sel] = Le
         return elem, xi, L
 

@@ -544,7 +544,7 @@ def _seconds(coord: xr.DataArray) -> np.ndarray:
 
 
 def _time_label(ds: xr.Dataset, dim: str = "time") -> str:
-    long = ds[dim].attrs.get("long_name", "time since the start of the run")
+    long = ds[dim].attrs.get("long_name", "time since the start of the record")
     return _axis_label(str(long), "s", 80)
 
 

@@ -196,9 +196,9 @@ def _dense(A) -> np.ndarray:
 
 def integrate(model: CoupledModel, excitation: Excitation, dt: float, n_steps: int,
               scheme: Scheme, record: Callable[[StepRecord], None],
-              record_every: int = 1, progress: Callable[[int, int], None] | None = None
-              ) -> None:
-    """Integrate the coupled system from the static equilibrium at t = 0.
+              record_every: int = 1, progress: Callable[[int, int], None] | None = None,
+              settle: int = 0) -> None:
+    """Integrate the coupled system from the static equilibrium at t = −settle Δt.
 
     Parameters
     ----------
@@ -217,7 +217,11 @@ def integrate(model: CoupledModel, excitation: Excitation, dt: float, n_steps: i
     record_every : int
         Keep every n-th step.
     progress : callable, optional
-        Called as ``progress(step, n_steps)`` after every step.
+        Called as ``progress(step, n_steps)`` after every step from t = 0 on.
+    settle : int
+        Steps integrated before t = 0 and not recorded (``analysis.settle_time``): the
+        start from the static equilibrium has settled to the moving one when the record
+        starts at t = 0 (docs/solver.md, "Start and end").
 
     Raises
     ------
@@ -229,16 +233,17 @@ def integrate(model: CoupledModel, excitation: Excitation, dt: float, n_steps: i
     with blas_threads():             # many small products per step: one BLAS thread
         if is_diagonal_modal(model):     # diagonal modal structure: the BLAS-3 fast path
             integrate_modal(model, excitation, dt, n_steps, scheme, record, record_every,
-                            progress)
+                            progress, settle)
             return
         for _ in _steps(model, excitation, dt, n_steps, scheme, record, record_every,
-                        progress):
+                        progress, settle):
             pass
 
 
 def integrate_together(parts, dt: float, n_steps: int, scheme: Scheme,
                        record_every: int = 1,
-                       progress: Callable[[int, int], None] | None = None) -> None:
+                       progress: Callable[[int, int], None] | None = None,
+                       settle: int = 0) -> None:
     """Integrate several coupled systems in lockstep, one step of each in turn.
 
     At t = 0 and every ``record_every`` steps the parts' records are called in the order
@@ -260,6 +265,8 @@ def integrate_together(parts, dt: float, n_steps: int, scheme: Scheme,
         Keep every n-th step.
     progress : callable, optional
         Called as ``progress(step, n_steps)`` after every step of the last part.
+    settle : int
+        Unrecorded steps before t = 0 (as :func:`integrate`).
 
     Raises
     ------
@@ -277,7 +284,7 @@ def integrate_together(parts, dt: float, n_steps: int, scheme: Scheme,
     last = len(parts) - 1
     with blas_threads():
         runs = [_steps(m, e, dt, n_steps, scheme, rec, record_every,
-                       progress if i == last else None)
+                       progress if i == last else None, settle)
                 for i, (m, e, rec) in enumerate(parts)]
         try:
             for _ in zip(*runs):
@@ -290,9 +297,11 @@ def integrate_together(parts, dt: float, n_steps: int, scheme: Scheme,
                 run.close()
 
 
-def _steps(model, excitation, dt, n_steps, scheme, record, record_every, progress):
+def _steps(model, excitation, dt, n_steps, scheme, record, record_every, progress,
+           settle=0):
     """The time loop of the sparse stepper, as a generator: it yields after each record
-    (t = 0, then every ``record_every`` steps)."""
+    (t = 0, then every ``record_every`` steps).  It starts ``settle`` steps before t = 0,
+    from the static equilibrium there, and records nothing before t = 0."""
     am, af, beta, gamma_n = scheme.alpha_m, scheme.alpha_f, scheme.beta, scheme.gamma
     cm = 1.0 - am
     cc = (1.0 - af) * gamma_n * dt
@@ -301,8 +310,10 @@ def _steps(model, excitation, dt, n_steps, scheme, record, record_every, progres
     n_col = len(gam)
     dtype = complex if is_complex(model, excitation) else float
     n_s, n_v = model.n_s, model.n_v
-    rows0 = model.contact(0.0)
-    irr0 = irregularity(model, excitation, 0.0)
+    n0 = -int(settle)                # the first step: the static start at t0 = n0 Δt
+    t0 = n0 * dt
+    rows0 = model.contact(t0)
+    irr0 = irregularity(model, excitation, t0)
     # a claimed mirror parity is checked before any work (the caller integrates such
     # columns on the half model, modaltsb.solvers.mirror.Mirror.half)
     excitation_parity(model, excitation)
@@ -314,7 +325,7 @@ def _steps(model, excitation, dt, n_steps, scheme, record, record_every, progres
     # lo … hi − 1 near the train (model_w, rows.window), the rest held at rest
     win = ActiveWindow.of(model, cm, cc, ck) if in_place else None
     if win is not None:
-        win.start(model.positions(0.0))
+        win.start(model.positions(t0))
     model_w, lo, hi = (model, 0, n_s) if win is None else (win.model, win.lo, win.hi)
     rows0_w = rows0 if win is None else rows0.window(lo, hi - lo)
     n_w = hi - lo
@@ -341,8 +352,9 @@ def _steps(model, excitation, dt, n_steps, scheme, record, record_every, progres
     if win is not None:              # full-length states, zero outside the window
         u_s, v_s, a_s = (embed(np.asarray(w, dtype), lo, n_s) for w in (u_s, v_s, a_s))
     ops = small_ops(model, cm, cc, ck)
-    _emit(model, record, 0.0, rows0, gam, irr0, u_s, v_s, a_s, u_v, v_v, a_v)
-    yield
+    if n0 == 0:
+        _emit(model, record, 0.0, rows0, gam, irr0, u_s, v_s, a_s, u_v, v_v, a_v)
+        yield
     # cached compliance columns for the physical rail DOFs (sparse structures); a modal
     # structure solves S_s⁻¹ Bᵀ directly (diagonal or small dense blocks)
     comp = (Compliance(S_lu if win is None else win.solver, model.reader, n_s)
@@ -353,11 +365,11 @@ def _steps(model, excitation, dt, n_steps, scheme, record, record_every, progres
     c_u, c_v = beta * dt * dt, gamma_n * dt
     # the fused step (Newmark in place on a sparse structure with its cached compliance)
     fused = in_place and comp is not None and am == 0 and not ops.uncoupled
-    steps = np.arange(1, n_steps + 1)
+    steps = np.arange(n0 + 1, n_steps + 1)
     stream = model.contacts(steps * dt - af * dt)            # rows at t_{n+1-α_f}
-    kept = steps[steps % record_every == 0]
+    kept = steps[(steps >= 0) & (steps % record_every == 0)]
     stream_n = model.contacts(kept * dt) if af else None     # and at t_{n+1} to record
-    for n in range(1, n_steps + 1):
+    for n in range(n0 + 1, n_steps + 1):
         t1 = n * dt
         rows = next(stream)
         if win is not None and win.update(model.positions(t1), (u_s, v_s, a_s),
@@ -399,9 +411,9 @@ def _steps(model, excitation, dt, n_steps, scheme, record, record_every, progres
         check_finite(model, n, t1, *((a_v,) if finite_sum else (a1_s, a_v)))
         if comp is not None and n % 200 == 0:
             comp.forget(model.positions(t1).min() - 2.0)
-        if progress is not None:
+        if progress is not None and n > 0:
             progress(n, n_steps)
-        if n % record_every == 0:
+        if n >= 0 and n % record_every == 0:
             rows_n = rows if af == 0 else next(stream_n)
             irr_n = irr if af == 0 else irregularity(model, excitation, t1)
             _emit(model, record, t1, rows_n, gam, irr_n, u_s, v_s, a_s, u_v, v_v, a_v)

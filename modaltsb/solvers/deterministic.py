@@ -67,6 +67,7 @@ class RunSetup:
     vehicle_offset: np.ndarray
     lateral_dof: np.ndarray | None
     output_stack: tuple          # the output rows stacked per state (_stack_rows)
+    n_settle: int = 0            # unrecorded steps before t = 0 (analysis.settle_time)
 
 
 def time_step(case: Case, f_excitation: float = 0.0) -> float:
@@ -238,8 +239,9 @@ def setup(case: Case, cache: MutableMapping | None = None,
         f_excitation = max(f_excitation, v / (2 * dx))
     dt = time_step(case, f_excitation)
     n_steps = max(1, int(math.ceil(duration / dt - 1e-9)))
+    n_settle = settle_steps(a.settle_time, dt)
     if reader is not None:
-        reader.check_positions(x0, 0.0)
+        reader.check_positions(x0 - v * n_settle * dt, -n_settle * dt)
         reader.check_positions(x0 + v * n_steps * dt, n_steps * dt)
     scheme = (Scheme.newmark() if a.integrator == "newmark"
               else Scheme.generalized_alpha(a.rho_inf))
@@ -277,7 +279,22 @@ def setup(case: Case, cache: MutableMapping | None = None,
             lateral[i] = v_off[i_veh[i]] + b.lateral_dofs[ax_in[i_axle[i]] - 1]
     return RunSetup(case, S, model, train, dt, n_steps, scheme, outputs,
                     i_veh, i_axle, i_side, i_dir, np.array(ax_veh), ax_in, modulation,
-                    v_off, lateral if np.any(lateral >= 0) else None, _stack_rows(outputs))
+                    v_off, lateral if np.any(lateral >= 0) else None, _stack_rows(outputs),
+                    n_settle)
+
+
+def settle_steps(settle_time: float, dt: float) -> int:
+    """Steps before t = 0 that cover ``settle_time`` [s] at the step ``dt`` [s]."""
+    return int(math.ceil(settle_time / dt - 1e-9)) if settle_time > 0 else 0
+
+
+def settle_for(rs: RunSetup, gravity) -> int:
+    """The unrecorded steps before t = 0 that columns of weights ``gravity`` need: none
+    when they carry no weight and no wheel reaches the irregular zone before t = 0 (their
+    state is then exactly zero at t = 0), else ``rs.n_settle``."""
+    if np.any(np.asarray(gravity) != 0) or not rs.n_settle:
+        return rs.n_settle
+    return rs.n_settle if rs.model.positions(0.0).max() > rs.modulation.start else 0
 
 
 _DISP_ROWS = ("girder_z", "girder_y", "rail_z_left", "rail_z_right", "rail_y_left",
@@ -443,7 +460,8 @@ def _moving_load_record(rs: RunSetup, gravity: np.ndarray, progress=None):
     the layout of :class:`_Recorder` (arrays with time first)."""
     A_u, _, A_a, _ = rs.output_stack
     m = rs.model
-    h = integrate_loads(m, gravity, rs.dt, rs.n_steps, rs.scheme, A_u, A_a, progress)
+    h = integrate_loads(m, gravity, rs.dt, rs.n_steps, rs.scheme, A_u, A_a, progress,
+                        rs.n_settle)
     n_t, n_col = len(h.t), len(gravity)
     U = np.moveaxis(h.u, 0, -2) if A_u is not None else None      # (n_u, n_t, n_col)
     Acc = np.moveaxis(h.a, 0, -2) if A_a is not None else None
@@ -519,7 +537,7 @@ def response_dataset(rs: RunSetup, rec, column: int = 0) -> xr.Dataset:
                      for k, (d, v) in data.items()})
     n_ax = len(rs.axle_vehicle)
     coords = {
-        "time": ("time", t, {"units": "s", "long_name": "time since the start of the run",
+        "time": ("time", t, {"units": "s", "long_name": "time since the start of the record",
                              "standard_name": "time"}),
         "car": ("car", np.arange(1, len(rs.vehicles) + 1), {"long_name": "car number"}),
         "wheelset": ("wheelset", np.arange(1, n_ax + 1),
@@ -600,7 +618,8 @@ def run_deterministic(case: Case, cache: MutableMapping | None = None,
         exc = Excitation(np.ones(1), irregularity, 1 if irregularity is None else 0)
         rs = on_half(rs0, exc)
         rec = _Recorder(rs)
-        integrate(rs.model, exc, rs.dt, rs.n_steps, rs.scheme, rec, progress=progress)
+        integrate(rs.model, exc, rs.dt, rs.n_steps, rs.scheme, rec, progress=progress,
+                  settle=rs.n_settle)
     ds = response_dataset(rs0, rec)
     _warnings(ds, rs0)
     ds.attrs.update(global_attrs(case, "deterministic"))

@@ -197,11 +197,12 @@ def _solve(model, rows: _Rows, s, ops, gam, irr, wa, u, v, a, u_v, v_v, a_v, h, 
 
 def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_steps: int,
                     scheme: Scheme, record: Callable[[StepRecord], None],
-                    record_every: int = 1, progress: Callable[[int, int], None] | None = None
-                    ) -> None:
+                    record_every: int = 1, progress: Callable[[int, int], None] | None = None,
+                    settle: int = 0) -> None:
     """:func:`~modaltsb.solvers.coupled.integrate` for a diagonal modal structure.
 
-    Same static start, records and errors as the general stepper (whose module docstring
+    Same static start (``settle`` steps before t = 0), records and errors as the general
+    stepper (whose module docstring
     gives the equations); see this module's docstring for the algebra.
 
     Parameters
@@ -223,7 +224,9 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
     record_every : int
         Keep every n-th step.
     progress : callable, optional
-        Called as ``progress(step, n_steps)`` after every step.
+        Called as ``progress(step, n_steps)`` after every step from t = 0 on.
+    settle : int
+        Unrecorded steps before t = 0 (``analysis.settle_time``).
 
     Raises
     ------
@@ -249,9 +252,11 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
     n_s, n_v, n_r = model.n_s, model.n_v, model.n_r
     # the contact rows gather rows of Φ every step: C order (a copy if it came otherwise)
     Phi = np.ascontiguousarray(model.modal.Phi)
-    irr0 = irregularity(model, excitation, 0.0)
+    n0 = -int(settle)            # the static start at t0 = n0 Δt, recorded from t = 0
+    t0 = n0 * dt
+    irr0 = irregularity(model, excitation, t0)
     dtype = np.result_type(float, *irr0)
-    rows = _Rows(model, 0.0, Phi)
+    rows = _Rows(model, t0, Phi)
     zs = np.zeros((n_s, n_col), dtype)
     zv = np.zeros((n_v, n_col), dtype)
     zr = np.zeros((n_r, n_col), dtype)
@@ -274,8 +279,9 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
     a_s, a_v, p, kin, _ = _solve(model, rows, m, ops_m, gam, irr0, 0.0, u_s, v_s, zs, u_v,
                                  v_v, zv, -(lam / m)[:, None] * u_s, res)
     F_prev = F0
-    _emit_from(model, record, 0.0, rows, gam, irr0, u_s, v_s, a_s, u_v, v_v, a_v, y, yd, ydd,
-               re_y)
+    if n0 == 0:
+        _emit_from(model, record, 0.0, rows, gam, irr0, u_s, v_s, a_s, u_v, v_v, a_v, y, yd,
+                   ydd, re_y)
     ops = small_ops(model, cm, cc, ck)
     s = cm * m + cc * c + ck * lam
     bdt2, gdt = beta * dt * dt, gamma_n * dt
@@ -284,7 +290,7 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
     # the modal states are updated in place: a scratch array and the buffer of the next
     # acceleration (swapped with a_s every step), so that no state-sized array is allocated
     work, h = np.empty_like(u_s), np.empty_like(u_s)
-    for n in range(1, n_steps + 1):
+    for n in range(n0 + 1, n_steps + 1):
         t1 = n * dt
         rows = _Rows(model, t1 - af * dt, Phi)
         irr = step_irregularity(model, excitation, t1, dt, af)
@@ -322,9 +328,9 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
         u_s, v_s, a_s = up_s, vp_s, x_s
         u_v, v_v, a_v = up_v + bdt2 * x_v, vp_v + gdt * x_v, x_v
         check_finite(model, n, t1, x_s, x_v)
-        if progress is not None:
+        if progress is not None and n > 0:
             progress(n, n_steps)
-        if n % record_every == 0:
+        if n >= 0 and n % record_every == 0:
             if af:
                 irr_n = irregularity(model, excitation, t1)
                 _emit_from(model, record, t1, _Rows(model, t1, Phi), gam, irr_n, u_s, v_s, a_s,

@@ -325,7 +325,8 @@ def sample_moments(rsr: RandomSetup, n_samples: int, errors: str = "raise",
         gamma[0] = 1.0
         if parts is None:
             integrate(run.model, Excitation(gamma, _sample_irregularity(rsr, samples, True)),
-                      run.dt, run.n_steps, run.scheme, rec, progress=prog)
+                      run.dt, run.n_steps, run.scheme, rec, progress=prog,
+                      settle=run.n_settle)
             return
         # each sample as its symmetric part (with the mean) on one half of the structure
         # and its antisymmetric part on the other, stepped in turn and added per record;
@@ -337,14 +338,16 @@ def sample_moments(rsr: RandomSetup, n_samples: int, errors: str = "raise",
         rs_sym = on_half(run, e_sym)
         if not N or not anti:        # the mean alone, or no antisymmetric component
             integrate(rs_sym.model, e_sym, run.dt, run.n_steps, run.scheme,
-                      lambda r: rec.add(r.t, outputs(rs_sym, r)), progress=prog)
+                      lambda r: rec.add(r.t, outputs(rs_sym, r)), progress=prog,
+                      settle=run.n_settle)
             return
         e_anti = Excitation(np.zeros(N), _sample_irregularity(rsr, samples, False, anti), -1)
         rs_anti = on_half(run, e_anti)
         halves = _HalfRecords(rec, rs_sym, rs_anti, outputs)
         integrate_together([(rs_sym.model, e_sym, halves.sym),
                             (rs_anti.model, e_anti, halves.anti)],
-                           run.dt, run.n_steps, run.scheme, progress=prog)
+                           run.dt, run.n_steps, run.scheme, progress=prog,
+                           settle=run.n_settle)
 
     def run_block(samples: list, first: bool, prog=None):
         """([(sums, samples, first)], {sample: message}) of one block; a failing block is

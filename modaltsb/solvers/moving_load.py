@@ -116,8 +116,9 @@ class _Forces:
 
 def integrate_loads(model: CoupledModel, gravity: np.ndarray, dt: float, n_steps: int,
                     scheme: Scheme, A_u, A_a,
-                    progress: Callable[[int, int], None] | None = None) -> LoadHistory:
-    """Integrate a train of moving loads from the static equilibrium at t = 0.
+                    progress: Callable[[int, int], None] | None = None,
+                    settle: int = 0) -> LoadHistory:
+    """Integrate a train of moving loads from the static equilibrium at t = −settle Δt.
 
     Parameters
     ----------
@@ -135,20 +136,28 @@ def integrate_loads(model: CoupledModel, gravity: np.ndarray, dt: float, n_steps
         Output rows on the displacements and on the accelerations.
     progress : callable, optional
         ``progress(step, n_steps)`` after every chunk of steps.
+    settle : int
+        Steps integrated before t = 0 and not returned (``analysis.settle_time``); none
+        when no load is on the structure before t = 0 (the loads on rigid ground off the
+        bridge: the structure is then at rest at t = 0 exactly).
 
     Returns
     -------
     LoadHistory
-        Times and the output rows' histories.
+        Times (from t = 0) and the output rows' histories.
 
     Raises
     ------
     SolverError
         A non-finite state (the message gives the step and time), or a singular matrix.
     """
+    s = int(settle)
+    if s and not np.any(_Forces(model)(-np.arange(1, s + 1) * dt)):
+        s = 0                        # no load on the structure before t = 0: at rest there
     with blas_threads():
-        return _integrate(model, np.asarray(gravity, dtype=float), dt, n_steps, scheme,
-                          A_u, A_a, progress)
+        h = _integrate(model, np.asarray(gravity, dtype=float), dt, n_steps + s, scheme,
+                       A_u, A_a, progress, s)
+    return LoadHistory(h.t[s:], h.u[s:], h.a[s:]) if s else h     # from t = 0
 
 
 def _rows(A, n_s: int):
@@ -157,7 +166,7 @@ def _rows(A, n_s: int):
     return A.tocsr() if sp.issparse(A) else np.asarray(A)
 
 
-def _integrate(model, gam, dt, n_steps, scheme, A_u, A_a, progress):
+def _integrate(model, gam, dt, n_steps, scheme, A_u, A_a, progress, settle=0):
     am, af, beta, gamma_n = scheme.alpha_m, scheme.alpha_f, scheme.beta, scheme.gamma
     cm, cc, ck = 1.0 - am, (1.0 - af) * gamma_n * dt, (1.0 - af) * beta * dt * dt
     c_uv, c_ua, c_va = predictor_coefficients(dt, scheme)
@@ -168,19 +177,19 @@ def _integrate(model, gam, dt, n_steps, scheme, A_u, A_a, progress):
     M, C, K = model.M_s, model.C_s, model.K_s
     diag = [_diagonal(X) for X in (M, C, K)]
     n_col = len(gam)
-    t = np.arange(n_steps + 1) * dt
+    t = (np.arange(n_steps + 1) - settle) * dt      # from the static start at t[0]
     chunk = int(np.clip(4_000_000 // max(model.reader.structure.n_dofs, 1), 16, _CHUNK))
     if all(d is not None for d in diag) and (n_steps + 1) * n_s * n_col <= _FILTER_SIZE:
         m, c, k = diag
         W = np.empty((n_steps + 1, n_s))
-        W[0] = forces(np.zeros(1))[0]
+        W[0] = forces(t[:1])[0]
         for n0 in range(1, n_steps + 1, chunk):
             n1 = min(n_steps + 1, n0 + chunk)
             W[n0:n1] = forces(t[n0:n1] - af * dt)
         Yu, Ya = _modal_filter(m, c, k, scheme, dt, W, gam, A_u, A_a)
         if progress is not None:
-            progress(n_steps, n_steps)
-        return _checked(LoadHistory(t, Yu, Ya))
+            progress(n_steps - settle, n_steps - settle)
+        return _checked(LoadHistory(t, Yu, Ya), -settle)
     compiled = None
     if all(d is not None for d in diag):
         m, c, k = (d[:, None] for d in diag)
@@ -200,9 +209,9 @@ def _integrate(model, gam, dt, n_steps, scheme, A_u, A_a, progress):
             compiled = CompiledSteps(M, C, K, tri, (c_uv, c_ua, c_va, af, am, bu, bv))
         else:
             step = _SparseStep(M, C, K, factorize(S), am)
-    # static equilibrium at t = 0, then a_0 from the equation of motion (as the general
+    # static equilibrium at t[0], then a_0 from the equation of motion (as the general
     # stepper: K u = F γ, M a = F γ − K u)
-    F0 = forces(np.zeros(1))[0][:, None] * gam[None, :]
+    F0 = forces(t[:1])[0][:, None] * gam[None, :]
     u = np.array(K_solve(F0), dtype=float, order="C")
     v = np.zeros_like(u)
     a = np.array(M_solve(F0 - (K @ u if compiled is not None else step.K_apply(u))),
@@ -230,9 +239,9 @@ def _integrate(model, gam, dt, n_steps, scheme, A_u, A_a, progress):
                 v = vp + bv * a
                 U[i], Acc[i] = u, a
         Yu[n0:n1], Ya[n0:n1] = _apply(A_u, U), _apply(A_a, Acc)
-        _checked(LoadHistory(t[n0:n1], Yu[n0:n1], Ya[n0:n1]), first=n0)   # this chunk
-        if progress is not None:
-            progress(n1 - 1, n_steps)
+        _checked(LoadHistory(t[n0:n1], Yu[n0:n1], Ya[n0:n1]), first=n0 - settle)
+        if progress is not None and n1 - 1 > settle:
+            progress(n1 - 1 - settle, n_steps - settle)
     return LoadHistory(t, Yu, Ya)
 
 

@@ -33,7 +33,7 @@ from modaltsb.case import Case
 from modaltsb.interaction.irregularity import pseudo_excitation
 from modaltsb.results import global_attrs
 from modaltsb.solvers.coupled import integrate
-from modaltsb.solvers.deterministic import RESPONSE_ATTRS, on_half, standard_outputs
+from modaltsb.solvers.deterministic import RESPONSE_ATTRS, on_half, settle_for, standard_outputs
 from modaltsb.solvers.parallel import check_workers, columns_for_workers, map_blocks
 from modaltsb.solvers.random_common import (
     DERIVED,
@@ -383,7 +383,8 @@ def pseudo_moments(rsr: RandomSetup, outputs: Callable = standard_outputs,
         exc = Excitation(gamma, _pseudo_irregularity(rsr, block, with_mean), parities[i])
         rs = on_half(run, exc)            # one parity: integrated on that half
         rec = _BlockRecorder(rsr, rs, part, block, with_mean, outputs)
-        integrate(rs.model, exc, rs.dt, rs.n_steps, rs.scheme, rec, progress=step)
+        integrate(rs.model, exc, rs.dt, rs.n_steps, rs.scheme, rec, progress=step,
+                  settle=settle_for(rs, gamma))
         rec.finish()
         return part
 

@@ -717,9 +717,15 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
                          1.0 if case.irregularity.profile else window))
                      + _c("step_per_input") * n_r)
     # the steps before t = 0 (analysis.settle_time): every block with the train's weight
-    # (the deterministic run, every Monte Carlo block, PEM's first block) integrates them
+    # (the deterministic run, every Monte Carlo block, PEM's first block) integrates them,
+    # PEM's other blocks too when a wheel is in the irregular zone before t = 0; moving
+    # loads skip them when they stand before the bridge on rigid ground (no track)
     from modaltsb.solvers.deterministic import settle_steps
-    n_settle = 0 if moving_loads else settle_steps(a.settle_time, dt)
+    n_settle = settle_steps(a.settle_time, dt)
+    if moving_loads and case.track.kind == "none" and a.run_in > 0:
+        n_settle = 0
+    start = case.irregularity.start
+    excited_early = start != "auto" and float(start) < -a.run_in
     if method == "deterministic":
         tp["time steps"] = (n_steps + n_settle) * base_step
     else:
@@ -741,7 +747,7 @@ def estimate(case: Case, count_modes: bool = False) -> Estimate:
             per_col = (halves * per_col + _c("mc_harmonic") * n_r
                        * n_k * len(case.irregularity.components))
         tp["time steps"] = n_steps * (n_blocks * runs * base_step + n_col * per_col) / speedup
-        settled = n_blocks if method == "monte_carlo" else 1
+        settled = n_blocks if method == "monte_carlo" or excited_early else 1
         tp["time steps"] += n_settle * settled * (runs * base_step + n_col / n_blocks
                                                    * per_col) / min(speedup, settled)
         if method == "pem":

@@ -194,13 +194,17 @@ def check_case(case: Case) -> RunPlan:
     else:
         duration = (case.bridge.n_spans * case.bridge.span_length + a.run_out - x0.min()) / v
     n_steps = max(1, int(math.ceil(duration / dt - 1e-9)))
-    if n_steps > MAX_TIME_STEPS:
+    from modaltsb.solvers.deterministic import settle_steps
+    n_settle = settle_steps(a.settle_time, dt)
+    if n_steps + n_settle > MAX_TIME_STEPS:
         what = (f"analysis.duration = {a.duration:g} s" if a.duration > 0 else
                 f"the crossing at analysis.speed_kmh = {a.speed_kmh:g} km h-1 "
                 f"({duration:.4g} s)")
-        raise CaseError(f"{what} takes {n_steps:.3g} time steps of {dt:.3g} s; at most "
-                        f"{MAX_TIME_STEPS:.0e} are allowed: shorten the run, raise the speed "
-                        "or coarsen analysis.dt")
+        settle = (f" and {n_settle:.3g} before t = 0 (analysis.settle_time = "
+                  f"{a.settle_time:g} s)" if n_settle else "")
+        raise CaseError(f"{what} takes {n_steps:.3g} time steps of {dt:.3g} s{settle}; at "
+                        f"most {MAX_TIME_STEPS:.0e} are allowed: shorten the run, raise the "
+                        "speed or coarsen analysis.dt")
     if case.track.kind == "slab":
         _check_wheels(case, x0, v, n_steps, dt)
     if a.method == "pem" and case.output.psd:

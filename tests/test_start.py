@@ -132,3 +132,29 @@ def test_moving_loads_off_the_bridge_before_t0_need_no_settle():
     for r in ("girder_disp_z", "girder_acc_z"):
         assert np.array_equal(a[r].values, b[r].values)
         assert np.abs(a[r].values).max() > 0
+
+
+def test_the_estimate_counts_the_settle_steps_the_run_integrates():
+    """``modaltsb describe`` (the estimate) counts the steps before t = 0 where the run
+    integrates them: the default case's 0.2 s at 0.5 ms, axle loads on slab track; none for
+    axle loads standing before the bridge on rigid ground.  The run's own count agrees, and
+    PEM's time grows when every block settles (a wheel in the irregular zone before t = 0)
+    against the block with the mean alone."""
+    from modaltsb.estimate import estimate
+    from modaltsb.solvers.moving_load import is_moving_load
+    assert estimate(modaltsb.load_case()).n_settle == 400
+    hslm = {**START, "train.cars": ["hslm_a1"], "approach.length_before": 450.0,
+            "analysis.duration": 0.05}
+    on_slab = modaltsb.load_case(overrides=hslm)
+    rs = setup(on_slab)
+    assert is_moving_load(rs.model)
+    assert estimate(on_slab).n_settle == rs.n_settle == 400
+    loose = modaltsb.load_case(overrides={**hslm, "track.kind": "none",
+                                          "bridge.supports": "rigid"})
+    assert estimate(loose).n_settle == 0
+    pem = {**START, "analysis.method": "pem", "analysis.workers": 1,
+           "analysis.block_memory_mb": 1.0}
+    late = estimate(modaltsb.load_case(overrides=pem))
+    early = estimate(modaltsb.load_case(overrides={**pem, "irregularity.start": -60.0}))
+    assert late.n_blocks > 1
+    assert early.time_parts["time steps"] > late.time_parts["time steps"]

@@ -310,6 +310,8 @@ def _steps(model, excitation, dt, n_steps, scheme, record, record_every, progres
     n_col = len(gam)
     dtype = complex if is_complex(model, excitation) else float
     n_s, n_v = model.n_s, model.n_v
+    if settle < 0:
+        raise ValueError(f"settle = {settle}: steps before t = 0 must be >= 0")
     n0 = -int(settle)                # the first step: the static start at t0 = n0 Δt
     t0 = n0 * dt
     rows0 = model.contact(t0)
@@ -329,7 +331,7 @@ def _steps(model, excitation, dt, n_steps, scheme, record, record_every, progres
     model_w, lo, hi = (model, 0, n_s) if win is None else (win.model, win.lo, win.hi)
     rows0_w = rows0 if win is None else rows0.window(lo, hi - lo)
     n_w = hi - lo
-    # static equilibrium at t = 0 (no velocity, no convective terms)
+    # static equilibrium at t0 (no velocity, no convective terms)
     if n_s:
         K_lu = factorize(model_w.K_s)
         M_lu = factorize(model_w.M_s)

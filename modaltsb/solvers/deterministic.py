@@ -265,7 +265,7 @@ def setup(case: Case, cache: MutableMapping | None = None,
     ax_in = np.array(ax_in)
     if S is not None and modal is None:   # the half-size solves of a symmetric model
         labels = [lab for b in blocks for lab in b.labels]
-        check_t = np.linspace(0.0, n_steps * dt, 5)
+        check_t = np.linspace(-n_settle * dt, n_steps * dt, 5)
         w = case.analysis.window_m
         model = dataclasses.replace(model, mirror=model_mirror(
             model, labels, i_veh, i_axle, i_side, i_dir, S, check_t),

@@ -252,6 +252,8 @@ def integrate_modal(model: CoupledModel, excitation: Excitation, dt: float, n_st
     n_s, n_v, n_r = model.n_s, model.n_v, model.n_r
     # the contact rows gather rows of Φ every step: C order (a copy if it came otherwise)
     Phi = np.ascontiguousarray(model.modal.Phi)
+    if settle < 0:
+        raise ValueError(f"settle = {settle}: steps before t = 0 must be >= 0")
     n0 = -int(settle)            # the static start at t0 = n0 Δt, recorded from t = 0
     t0 = n0 * dt
     irr0 = irregularity(model, excitation, t0)

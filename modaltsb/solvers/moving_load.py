@@ -152,7 +152,11 @@ def integrate_loads(model: CoupledModel, gravity: np.ndarray, dt: float, n_steps
         A non-finite state (the message gives the step and time), or a singular matrix.
     """
     s = int(settle)
-    if s and not np.any(_Forces(model)(-np.arange(1, s + 1) * dt)):
+    if s < 0:
+        raise ValueError(f"settle = {settle}: steps before t = 0 must be >= 0")
+    lo, hi = model.reader.extent()
+    if s and (np.all(model.x0 < lo - 1e-9)
+              or np.all(model.x0 - model.speed * s * dt > hi + 1e-9)):
         s = 0                        # no load on the structure before t = 0: at rest there
     with blas_threads():
         h = _integrate(model, np.asarray(gravity, dtype=float), dt, n_steps + s, scheme,

@@ -147,7 +147,7 @@ class ActiveWindow:
                                    side="right"))
 
     def start(self, positions: np.ndarray) -> None:
-        """The window at t = 0 for the wheels at ``positions`` [m]."""
+        """The window at the start of the run for the wheels at ``positions`` [m]."""
         lo = int(np.searchsorted(self.x, positions.min() - self.spec.behind, side="left"))
         self._set(lo, self._front(positions))
 

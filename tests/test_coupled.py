@@ -575,11 +575,13 @@ def test_generalized_alpha_rho08_agrees_with_newmark_within_time_step_error():
         assert diffs[0] / diffs[1] > 3.0, (k, diffs)
 
 
-def test_parts_stepped_together_record_as_each_alone():
+@pytest.mark.parametrize("settle", [0, (7, 2)])
+def test_parts_stepped_together_record_as_each_alone(settle):
     """integrate_together: two parts (the train's weight and 8 irregularity columns) stepped
     in turn, keeping every 3rd step of a run whose length is not a multiple of 3, record
     the same instants and values as each integrated alone, in the order of the parts at
-    each instant, and the last part's progress reaches the last step."""
+    each instant, and the last part's progress reaches the last step; with a settle of its
+    own for each part (7 and 2 steps before t = 0) too."""
     from modaltsb.solvers.coupled import integrate_together
 
     rs = _short_slab_setup()
@@ -601,7 +603,8 @@ def test_parts_stepped_together_record_as_each_alone():
 
     integrate_together([(rs.model, e, recorder(i)) for i, e in enumerate(excs)], rs.dt,
                        n_steps, rs.scheme, record_every=3,
-                       progress=lambda s, total: prog.append((s, total)))
+                       progress=lambda s, total: prog.append((s, total)), settle=settle)
+    settles = [settle] * 2 if np.ndim(settle) == 0 else list(settle)
     assert prog[-1] == (n_steps, n_steps) and n_steps % 3
     times = [t for i, t in order if i == 0]
     assert order == [(i, t) for t in times for i in (0, 1)]
@@ -610,6 +613,7 @@ def test_parts_stepped_together_record_as_each_alone():
         alone = {}
         integrate(rs.model, e, rs.dt, n_steps, rs.scheme,
                   lambda r: [alone.setdefault(f, []).append(v)
-                             for f, v in standard_outputs(rs, r).items()], record_every=3)
+                             for f, v in standard_outputs(rs, r).items()], record_every=3,
+                  settle=settles[i])
         for f, values in alone.items():
             assert _rel(np.array(seen[i][f]), np.array(values)) <= 1e-13, (i, f)

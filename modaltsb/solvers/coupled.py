@@ -36,6 +36,7 @@ that half of the structure, a model of its own (:meth:`modaltsb.solvers.mirror.M
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Callable
 
 import numpy as np
@@ -243,7 +244,7 @@ def integrate(model: CoupledModel, excitation: Excitation, dt: float, n_steps: i
 def integrate_together(parts, dt: float, n_steps: int, scheme: Scheme,
                        record_every: int = 1,
                        progress: Callable[[int, int], None] | None = None,
-                       settle: int = 0) -> None:
+                       settle: int | Sequence[int] = 0) -> None:
     """Integrate several coupled systems in lockstep, one step of each in turn.
 
     At t = 0 and every ``record_every`` steps the parts' records are called in the order
@@ -265,8 +266,9 @@ def integrate_together(parts, dt: float, n_steps: int, scheme: Scheme,
         Keep every n-th step.
     progress : callable, optional
         Called as ``progress(step, n_steps)`` after every step of the last part.
-    settle : int
-        Unrecorded steps before t = 0 (as :func:`integrate`).
+    settle : int or sequence of int
+        Unrecorded steps before t = 0 (as :func:`integrate`), for every part or one per
+        part: the parts step in turn from t = 0 on, each having settled on its own first.
 
     Raises
     ------
@@ -282,10 +284,14 @@ def integrate_together(parts, dt: float, n_steps: int, scheme: Scheme,
         raise ValueError("integrate_together: a diagonal modal structure cannot be stepped "
                          "in turn with others; integrate it alone")
     last = len(parts) - 1
+    settles = [settle] * len(parts) if np.ndim(settle) == 0 else list(settle)
+    if len(settles) != len(parts):
+        raise ValueError(f"integrate_together: {len(settles)} settle counts for "
+                         f"{len(parts)} parts")
     with blas_threads():
         runs = [_steps(m, e, dt, n_steps, scheme, rec, record_every,
-                       progress if i == last else None, settle)
-                for i, (m, e, rec) in enumerate(parts)]
+                       progress if i == last else None, s)
+                for i, ((m, e, rec), s) in enumerate(zip(parts, settles))]
         try:
             for _ in zip(*runs):
                 pass

@@ -36,7 +36,7 @@ from modaltsb.errors import CaseError, SolverError
 from modaltsb.interaction.irregularity import sample_profiles
 from modaltsb.results import global_attrs
 from modaltsb.solvers.coupled import integrate, integrate_together
-from modaltsb.solvers.deterministic import on_half, standard_outputs
+from modaltsb.solvers.deterministic import on_half, settle_for, standard_outputs
 from modaltsb.solvers.parallel import check_workers, columns_for_workers, map_blocks
 from modaltsb.solvers.random_common import (
     RandomSetup,
@@ -347,7 +347,7 @@ def sample_moments(rsr: RandomSetup, n_samples: int, errors: str = "raise",
         integrate_together([(rs_sym.model, e_sym, halves.sym),
                             (rs_anti.model, e_anti, halves.anti)],
                            run.dt, run.n_steps, run.scheme, progress=prog,
-                           settle=run.n_settle)
+                           settle=(run.n_settle, settle_for(rs_anti, e_anti.gravity)))
 
     def run_block(samples: list, first: bool, prog=None):
         """([(sums, samples, first)], {sample: message}) of one block; a failing block is

@@ -206,7 +206,7 @@ def check_case(case: Case) -> RunPlan:
                         f"most {MAX_TIME_STEPS:.0e} are allowed: shorten the run, raise the "
                         "speed or coarsen analysis.dt")
     if case.track.kind == "slab":
-        _check_wheels(case, x0, v, n_steps, dt)
+        _check_wheels(case, x0, v, n_steps, n_settle, dt)
     if a.method == "pem" and case.output.psd:
         from modaltsb.solvers.random_common import check_psd_names
         check_psd_names(case, response_names(case))
@@ -283,10 +283,10 @@ def track_extent(case: Case) -> tuple[float, float]:
     return -n_before * seg, b.n_spans * b.span_length + n_after * seg
 
 
-def _check_wheels(case: Case, x0: np.ndarray, v: float, n_steps: int, dt: float) -> None:
-    from modaltsb.solvers.deterministic import settle_steps
+def _check_wheels(case: Case, x0: np.ndarray, v: float, n_steps: int, n_settle: int,
+                  dt: float) -> None:
     lo, hi = track_extent(case)
-    for t in (-settle_steps(case.analysis.settle_time, dt) * dt, n_steps * dt):
+    for t in (-n_settle * dt, n_steps * dt):
         x = x0 + v * t
         bad = np.flatnonzero((x < lo - 1e-9) | (x > hi + 1e-9))
         if bad.size:
